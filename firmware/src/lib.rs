@@ -1,0 +1,1 @@
+//! Rust firmware of the controller (filled by issue 4).

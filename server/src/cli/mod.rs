@@ -1,0 +1,68 @@
+//! Command-line interface. Parsing is clap's; each subcommand lives in its own module and
+//! returns `anyhow::Result` (the binary's edge), mapped here to exit codes 0/1/2.
+
+mod model;
+mod serve;
+mod simulate;
+
+use clap::{Parser, Subcommand};
+use std::path::Path;
+use std::process::ExitCode;
+use wiprig_plant_emulator::Params;
+
+/// Hardware-in-the-loop test rig for a wheeled inverted pendulum balancing controller.
+#[derive(Debug, Parser)]
+#[command(name = "wiprig", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print the linearization at the upright equilibrium (A, B, W, open-loop poles) as JSON.
+    Model(model::ModelArgs),
+    /// Simulate the open-loop plant (truth trajectory) for model validation.
+    Simulate(simulate::SimulateArgs),
+    /// Run the HTTP API server.
+    Serve(serve::ServeArgs),
+}
+
+/// Runs the CLI and returns the process exit code.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap prints help/version to stdout with exit 0, usage errors with exit 2.
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    let result = match cli.command {
+        Command::Model(args) => model::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
+        Command::Serve(args) => serve::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("wiprig: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Loads `--params FILE` (JSON or TOML by extension), or the reference set.
+fn load_params(path: Option<&Path>) -> anyhow::Result<Params> {
+    let Some(path) = path else {
+        return Ok(Params::reference());
+    };
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("cannot read parameter file {}: {e}", path.display()))?;
+    Params::from_file_contents(&path.to_string_lossy(), &text)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}

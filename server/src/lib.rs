@@ -1,0 +1,6 @@
+//! wiprig server library: the command line, and (in later modules) the rig engine, campaign
+//! runner, SQLite store and REST API. The `wiprig` binary is a thin shell over [`cli::main`].
+
+pub mod api;
+pub mod cli;
+pub mod simulate;

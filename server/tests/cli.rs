@@ -1,0 +1,188 @@
+//! The `wiprig` binary as a user runs it: outputs, exit codes and error messages.
+
+use std::process::{Command, Output};
+
+fn wiprig(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wiprig"))
+        .args(args)
+        .output()
+        .expect("spawn wiprig")
+}
+
+fn temp_file(name: &str, contents: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("wiprig-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, contents).unwrap();
+    path
+}
+
+#[test]
+fn model_prints_the_reference_linearization_as_json() {
+    let out = wiprig(&["model", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!((v["A"][1][2].as_f64().unwrap() + 24.13).abs() < 0.01);
+    assert!((v["B"][1].as_f64().unwrap() - 34.575).abs() < 0.01);
+    assert!((v["W"][3].as_f64().unwrap() + 0.1465).abs() < 1e-4);
+    let poles = v["open_loop_poles"].as_array().unwrap();
+    assert_eq!(poles.len(), 4);
+    assert!((poles[0]["re"].as_f64().unwrap() - 3.32).abs() < 0.01);
+    assert_eq!(v["params"]["M"], 25.0);
+}
+
+#[test]
+fn model_with_a_params_file_uses_it_and_bad_files_exit_2_naming_the_key() {
+    let good = temp_file("heavy.toml", "base = \"reference\"\nupper_weight_kg = 10\n");
+    let out = wiprig(&["model", "--json", "--params", good.to_str().unwrap()]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["params"]["M"], 30.0);
+
+    let bad = temp_file("bad.json", r#"{"base": "reference", "R_m": -1}"#);
+    let out = wiprig(&["model", "--params", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("R_m") && err.contains("greater than zero"),
+        "{err}"
+    );
+
+    let out = wiprig(&["model", "--params", "/nonexistent/params.json"]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn simulate_csv_has_a_header_and_one_row_per_sample() {
+    let out = wiprig(&[
+        "simulate",
+        "--csv",
+        "--duration",
+        "0.1",
+        "--dt",
+        "0.001",
+        "--x0",
+        "0,0,0.01,0",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t,phi,phi_dot,theta,theta_dot,fd,voltage")
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 101);
+    assert_eq!(rows[0][3], 0.01);
+    assert!(rows[100][3] > 0.01, "open loop: the tilt grows");
+    assert!((rows[100][0] - 0.1).abs() < 1e-12);
+}
+
+#[test]
+fn simulate_json_applies_a_disturbance_script_and_a_voltage_profile() {
+    let script = temp_file(
+        "push.json",
+        r#"{"segments": [{"type": "half_sine", "start_s": 0.0, "duration_s": 0.2, "peak_n": 50}]}"#,
+    );
+    let volts = temp_file("v.csv", "t_s,voltage_v\n0,0\n0.05,30\n");
+    let out = wiprig(&[
+        "simulate",
+        "--json",
+        "--duration",
+        "0.2",
+        "--dt",
+        "0.001",
+        "--disturbance",
+        script.to_str().unwrap(),
+        "--voltage-csv",
+        volts.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let fd = v["fd"].as_array().unwrap();
+    assert!(
+        (fd[100].as_f64().unwrap() - 50.0).abs() < 1e-9,
+        "peak at the middle"
+    );
+    let volts = v["voltage"].as_array().unwrap();
+    assert_eq!(volts[10], 0.0);
+    assert_eq!(volts[60], 24.0, "30 V is saturated at V_max");
+}
+
+#[test]
+fn simulate_rejects_bad_options_with_exit_2() {
+    for args in [
+        &["simulate", "--csv", "--duration", "-1"][..],
+        &["simulate", "--csv", "--duration", "1", "--dt", "0"],
+        &["simulate", "--csv", "--duration", "1", "--x0", "1,2,3"],
+        &["simulate", "--csv", "--duration", "1", "--x0", "a,0,0,0"],
+        &["simulate", "--duration", "1"],
+        &["simulate", "--csv"],
+    ] {
+        let out = wiprig(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(!out.stderr.is_empty(), "{args:?} must say why");
+    }
+    let script = temp_file("bad-push.json", r#"[{"type": "shove", "start_s": 0}]"#);
+    let out = wiprig(&[
+        "simulate",
+        "--csv",
+        "--duration",
+        "1",
+        "--disturbance",
+        script.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("shove"));
+}
+
+#[test]
+fn serve_answers_health_over_real_http() {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
+        .args(["serve", "--bind", "127.0.0.1:0"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    stderr.read_line(&mut line).unwrap();
+    let addr = line.trim().rsplit("http://").next().unwrap().to_string();
+    let get = |path: &str| {
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        write!(
+            s,
+            "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
+        let mut body = String::new();
+        s.read_to_string(&mut body).unwrap();
+        body
+    };
+    let health = get("/api/health");
+    let model = get("/api/model");
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(
+        health.starts_with("HTTP/1.1 200") && health.contains("\"ok\""),
+        "{health}"
+    );
+    assert!(
+        model.starts_with("HTTP/1.1 200") && model.contains("open_loop_poles"),
+        "{model}"
+    );
+}
