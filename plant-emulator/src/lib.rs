@@ -17,8 +17,10 @@ pub mod params;
 pub mod rng;
 pub mod sensors;
 
+pub use disturbance::{DisturbanceError, DisturbanceScript, ScriptSpec};
 pub use dynamics::{
     Input, Kinematics, Plant, PlantConfig, PlantError, PlantState, Push, StepOutput,
 };
 pub use linearize::{Linearization, Pole};
 pub use params::{ParamError, Params, UpperWeight};
+pub use sensors::{RawSensors, SensorConfig, SensorContext, SensorScales, Sensors};

@@ -414,7 +414,7 @@ mod tests {
     fn reference_coefficients_match_the_reference_figures() {
         let c = Params::reference().coefficients();
         assert!((c.alpha - 19.6).abs() < 1e-12);
-        assert!((c.beta - 19.4796).abs() < 1e-4, "beta {}", c.beta);
+        assert!((c.beta - 19.4824).abs() < 1e-9, "beta {}", c.beta);
     }
 
     #[test]

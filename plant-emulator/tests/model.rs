@@ -20,14 +20,10 @@ fn reference_linearization_reproduces_the_published_figures() {
         [0.0, 0.0, 0.0, 1.0],
         [0.0, 11.35, 21.60, -11.35],
     ];
-    for i in 0..4 {
-        for j in 0..4 {
+    for (i, (row, want_row)) in lin.a.iter().zip(a_ref).enumerate() {
+        for (j, (got, want)) in row.iter().zip(want_row).enumerate() {
             // The figures are printed to 4 significant digits.
-            assert!(
-                close(lin.a[i][j], a_ref[i][j], 0.006),
-                "A[{i}][{j}] = {}",
-                lin.a[i][j]
-            );
+            assert!(close(*got, want, 0.006), "A[{i}][{j}] = {got}");
         }
     }
     let b_ref = [0.0, 34.575, 0.0, -11.42];
