@@ -1,1 +1,14 @@
-//! Rust firmware of the controller (filled by issue 4).
+//! Rust firmware of the wheeled-inverted-pendulum controller, and the tools that design it.
+//!
+//! - [`controller`] (no_std, no allocation, no clock): what the DSP does every sample: sensor
+//!   processing from raw counts, the reduced-order disturbance observer, human-friendly motion
+//!   control and LQR state feedback.
+//! - `design` (feature `std`): LQR via Riccati solvers, discretization, observer gains, and the
+//!   C header for the fixed-point TMS320 build.
+
+#![cfg_attr(not(feature = "std"), no_std)]
+
+pub mod controller;
+
+#[cfg(feature = "std")]
+pub mod design;

@@ -1,0 +1,137 @@
+//! Sensor processing from the raw counts the DSP reads: wheel angle and rate from the encoders,
+//! pitch from a complementary filter of gyro and accelerometer, and the gyro bias estimate.
+
+/// Scales and filter settings. The scales come from the rig's `Hello` (they describe the
+/// emulated hardware); the filter constants are the firmware's own.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensingConfig {
+    /// Encoder counts per wheel revolution relative to the body (gearing and quadrature
+    /// included). The encoders sit on the body, so they measure phi - theta, not phi.
+    pub counts_per_wheel_rev: f64,
+    /// +1 or -1 per encoder (left, right): boards wire one motor mirrored.
+    pub encoder_sign: [f64; 2],
+    /// Gyro scale, rad/s per LSB.
+    pub gyro_rad_s_per_lsb: f64,
+    /// Accelerometer scale, m/s^2 per LSB (both axes).
+    pub accel_m_s2_per_lsb: f64,
+    /// Complementary-filter time constant (s): below 1/tau the accelerometer wins (no gyro
+    /// drift), above it the gyro wins (no sensitivity to the body's own acceleration).
+    pub complementary_tau_s: f64,
+    /// Low-pass time constant of the wheel-rate difference quotient (s): one encoder count per
+    /// sample is a rate step of 2 pi / (counts * T), far too coarse unfiltered.
+    pub rate_filter_tau_s: f64,
+    /// Samples averaged at start to estimate the gyro bias (the robot is at rest on average).
+    pub bias_calibration_samples: u32,
+}
+
+impl Default for SensingConfig {
+    fn default() -> Self {
+        Self {
+            counts_per_wheel_rev: 4.0 * 1024.0 * 14.0,
+            encoder_sign: [1.0, 1.0],
+            gyro_rad_s_per_lsb: 1e-3,
+            accel_m_s2_per_lsb: 9.81 / 1000.0,
+            complementary_tau_s: 0.5,
+            rate_filter_tau_s: 0.004,
+            bias_calibration_samples: 200,
+        }
+    }
+}
+
+/// Raw readings of one sample, as on the wire.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RawSample {
+    pub encoder_left: i32,
+    pub encoder_right: i32,
+    pub gyro: i16,
+    pub accel_x: i16,
+    pub accel_z: i16,
+}
+
+/// The state estimate handed to the observer and the state feedback.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StateEstimate {
+    /// [phi, phi', theta, theta'] (rad, rad/s).
+    pub x: [f64; 4],
+    /// Still averaging the gyro bias.
+    pub calibrating: bool,
+}
+
+/// Filter state; reset at every start.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Sensing {
+    started: bool,
+    last_counts: [i32; 2],
+    /// Unwrapped encoder counts since start (the wire carries wrapping i32).
+    counts: [i64; 2],
+    rel_rate: f64,
+    theta: f64,
+    bias_sum: f64,
+    bias_n: u32,
+    bias: f64,
+}
+
+impl Sensing {
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// Processes one sample taken `dt` seconds after the previous one.
+    pub fn update(&mut self, cfg: &SensingConfig, raw: &RawSample, dt: f64) -> StateEstimate {
+        let gyro = f64::from(raw.gyro) * cfg.gyro_rad_s_per_lsb;
+        let calibrating = self.bias_n < cfg.bias_calibration_samples;
+        if calibrating {
+            self.bias_sum += gyro;
+            self.bias_n += 1;
+            if self.bias_n == cfg.bias_calibration_samples {
+                self.bias = self.bias_sum / f64::from(self.bias_n);
+            }
+        }
+        let theta_dot = gyro - self.bias;
+        let fx = f64::from(raw.accel_x) * cfg.accel_m_s2_per_lsb;
+        let fz = f64::from(raw.accel_z) * cfg.accel_m_s2_per_lsb;
+        // At rest the accelerometer reads f = (-g sin theta, g cos theta) in body axes.
+        let theta_acc = libm::atan2(-fx, fz);
+
+        let raw_counts = [raw.encoder_left, raw.encoder_right];
+        let per_count = core::f64::consts::TAU / cfg.counts_per_wheel_rev;
+        if !self.started {
+            self.started = true;
+            self.last_counts = raw_counts;
+            self.theta = theta_acc;
+        } else {
+            let a = cfg.complementary_tau_s / (cfg.complementary_tau_s + dt);
+            self.theta = a * (self.theta + theta_dot * dt) + (1.0 - a) * theta_acc;
+        }
+        let mut delta = [0.0; 2];
+        for i in 0..2 {
+            // Wrapping difference: correct across the i32 wrap as long as fewer than 2^31
+            // counts pass between two samples.
+            let d = raw_counts[i].wrapping_sub(self.last_counts[i]);
+            self.counts[i] += i64::from(d);
+            delta[i] = f64::from(d) * cfg.encoder_sign[i];
+        }
+        self.last_counts = raw_counts;
+        let mean_count = |c: [i64; 2]| {
+            0.5 * (c[0] as f64 * cfg.encoder_sign[0] + c[1] as f64 * cfg.encoder_sign[1])
+        };
+        let rel = mean_count(self.counts) * per_count;
+        let rel_rate_raw = 0.5 * (delta[0] + delta[1]) * per_count / dt;
+        let b = dt / (cfg.rate_filter_tau_s + dt);
+        self.rel_rate += b * (rel_rate_raw - self.rel_rate);
+
+        // Encoders measure the wheel relative to the body: phi = (phi - theta) + theta.
+        let x = [
+            rel + self.theta,
+            self.rel_rate + theta_dot,
+            self.theta,
+            theta_dot,
+        ];
+        StateEstimate { x, calibrating }
+    }
+
+    /// The gyro bias estimate (rad/s), zero until calibration completes.
+    pub fn gyro_bias(&self) -> f64 {
+        self.bias
+    }
+}
