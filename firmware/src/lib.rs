@@ -3,6 +3,7 @@
 //! - [`controller`] (no_std, no allocation, no clock): what the DSP does every sample: sensor
 //!   processing from raw counts, the reduced-order disturbance observer, human-friendly motion
 //!   control and LQR state feedback.
+//! - [`session`] (no_std): the DUT side of the wire protocol around the controller.
 //! - `design` (feature `std`): LQR via Riccati solvers, discretization, observer gains, and the
 //!   C header for the fixed-point TMS320 build.
 
@@ -12,3 +13,6 @@ pub mod controller;
 
 #[cfg(feature = "std")]
 pub mod design;
+#[cfg(feature = "std")]
+pub mod reference;
+pub mod session;

@@ -15,7 +15,10 @@ pub struct SensingConfig {
     /// Accelerometer scale, m/s^2 per LSB (both axes).
     pub accel_m_s2_per_lsb: f64,
     /// Complementary-filter time constant (s): below 1/tau the accelerometer wins (no gyro
-    /// drift), above it the gyro wins (no sensitivity to the body's own acceleration).
+    /// drift), above it the gyro wins (no sensitivity to the body's own acceleration). A human
+    /// push accelerates the robot for about a second, and the accelerometer then reads
+    /// theta - a_x/g, off by tenths of a radian: with tau = 0.5 s the estimate is dragged so far
+    /// that HFMC lets the robot tip to 0.53 rad under the reference push; 2 s keeps it at 0.30.
     pub complementary_tau_s: f64,
     /// Low-pass time constant of the wheel-rate difference quotient (s): one encoder count per
     /// sample is a rate step of 2 pi / (counts * T), far too coarse unfiltered.
@@ -31,7 +34,7 @@ impl Default for SensingConfig {
             encoder_sign: [1.0, 1.0],
             gyro_rad_s_per_lsb: 1e-3,
             accel_m_s2_per_lsb: 9.81 / 1000.0,
-            complementary_tau_s: 0.5,
+            complementary_tau_s: 2.0,
             rate_filter_tau_s: 0.004,
             bias_calibration_samples: 200,
         }
@@ -97,7 +100,10 @@ impl Sensing {
         let per_count = core::f64::consts::TAU / cfg.counts_per_wheel_rev;
         if !self.started {
             self.started = true;
+            // The counter's value is meaningful (zero where the robot was switched on), so
+            // the unwrapped count starts from it, not from zero.
             self.last_counts = raw_counts;
+            self.counts = [i64::from(raw_counts[0]), i64::from(raw_counts[1])];
             self.theta = theta_acc;
         } else {
             let a = cfg.complementary_tau_s / (cfg.complementary_tau_s + dt);
