@@ -15,4 +15,6 @@ pub mod controller;
 pub mod design;
 #[cfg(feature = "std")]
 pub mod reference;
+#[cfg(feature = "serial")]
+pub mod serial;
 pub mod session;

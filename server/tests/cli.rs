@@ -186,3 +186,69 @@ fn serve_answers_health_over_real_http() {
         "{model}"
     );
 }
+
+#[test]
+fn design_prints_gains_poles_residual_and_observer() {
+    let out = wiprig(&[
+        "design",
+        "--json",
+        "--rate-hz",
+        "500",
+        "--observer-gain",
+        "min-norm",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["K"].as_array().unwrap().len(), 4);
+    assert_eq!(v["K_d"].as_array().unwrap().len(), 4);
+    assert!(v["residual"].as_f64().unwrap() < 1e-9);
+    let poles = v["closed_loop_poles"].as_array().unwrap();
+    assert!(
+        poles.iter().all(|p| p["re"].as_f64().unwrap() < 0.0),
+        "stable: {poles:?}"
+    );
+    let discrete = v["discrete_closed_loop_poles"].as_array().unwrap();
+    assert!(discrete.iter().all(|p| p["abs"].as_f64().unwrap() < 1.0));
+    assert_eq!(v["observer"]["choice"], "min-norm");
+    assert_eq!(v["spec"]["rate_hz"], 500.0);
+}
+
+#[test]
+fn design_emits_a_c_header_that_gcc_compiles() {
+    let out = wiprig(&["design", "--emit", "c-header"]);
+    assert!(out.status.success());
+    let header = temp_file("wiprig_design.h", &String::from_utf8(out.stdout).unwrap());
+    let main = temp_file(
+        "use_header.c",
+        "#include \"wiprig_design.h\"\nint main(void) { return WIPRIG_DESIGN_RATE_HZ == 1000L ? 0 : 1; }\n",
+    );
+    let exe = header.with_file_name("use_header");
+    let Ok(status) = Command::new("gcc")
+        .args(["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-o"])
+        .arg(&exe)
+        .arg(&main)
+        .status()
+    else {
+        eprintln!("note: gcc not available; header compile check skipped");
+        return;
+    };
+    assert!(status.success(), "gcc rejected the generated header");
+    assert!(Command::new(&exe).status().unwrap().success());
+}
+
+#[test]
+fn design_refuses_bad_specs_with_exit_2() {
+    for args in [
+        &["design", "--rate-hz=-5"][..],
+        &["design", "--r", "0"],
+        &["design", "--observer-pole", "0"],
+    ] {
+        let out = wiprig(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(!out.stderr.is_empty());
+    }
+}

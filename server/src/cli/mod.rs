@@ -1,6 +1,7 @@
 //! Command-line interface. Parsing is clap's; each subcommand lives in its own module and
 //! returns `anyhow::Result` (the binary's edge), mapped here to exit codes 0/1/2.
 
+mod design;
 mod model;
 mod serve;
 mod simulate;
@@ -24,6 +25,8 @@ enum Command {
     Model(model::ModelArgs),
     /// Simulate the open-loop plant (truth trajectory) for model validation.
     Simulate(simulate::SimulateArgs),
+    /// Design the controller (LQR, discrete LQR, observer) and print gains as JSON or a C header.
+    Design(design::DesignArgs),
     /// Run the HTTP API server.
     Serve(serve::ServeArgs),
 }
@@ -46,6 +49,7 @@ pub fn main() -> ExitCode {
         Command::Model(args) => model::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Serve(args) => serve::run(&args),
+        Command::Design(args) => design::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -53,6 +57,17 @@ pub fn main() -> ExitCode {
             eprintln!("wiprig: error: {e:#}");
             ExitCode::from(2)
         }
+    }
+}
+
+/// Writes command output to stdout. A closed pipe (`wiprig model | head`) ends the output
+/// quietly, as in any Unix filter, instead of panicking the way `println!` does.
+fn emit(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
     }
 }
 

@@ -18,6 +18,6 @@ pub fn run(args: &ModelArgs) -> anyhow::Result<()> {
     let params = super::load_params(args.params.as_deref())?;
     let out = crate::api::model_json(&params)
         .ok_or_else(|| anyhow::anyhow!("eigenvalue iteration of A did not converge"))?;
-    println!("{}", serde_json::to_string_pretty(&out)?);
+    super::emit(&(serde_json::to_string_pretty(&out)? + "\n"))?;
     Ok(())
 }

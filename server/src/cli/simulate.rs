@@ -137,9 +137,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         None => Default::default(),
     })?;
     if args.csv {
-        print!("{}", trajectory.to_csv());
+        super::emit(&trajectory.to_csv())?;
     } else {
-        println!("{}", serde_json::to_string(&trajectory)?);
+        super::emit(&(serde_json::to_string(&trajectory)? + "\n"))?;
     }
     Ok(())
 }

@@ -1,0 +1,99 @@
+//! The firmware on a serial port: bytes in, frames through the session, bytes out. Used by the
+//! `wiprig-firmware` binary on a real UART or a pseudo-terminal, and by tests on
+//! `SerialStream::pair()`; generic over the byte stream so any duplex transport works.
+
+use crate::session::{GainSchedule, Session};
+use std::future::Future;
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use wiprig_protocol::{Decoder, DecoderStats, Frame, MAX_FRAME_LEN, encode_frame};
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndReason {
+    /// The peer closed the port (EOF, or EIO on a PTY whose other side is gone).
+    PortClosed,
+    /// The shutdown future completed (e.g. Ctrl-C).
+    Shutdown,
+}
+
+/// What a serial session did, for the exit message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SerialSummary {
+    pub end: EndReason,
+    pub frames_in: u64,
+    pub frames_out: u64,
+    pub decoder: DecoderStats,
+}
+
+/// Housekeeping period (watchdog and heartbeat resolution).
+const POLL_PERIOD: Duration = Duration::from_millis(1);
+
+/// `EIO` on Linux: how a PTY reports that its other side was closed.
+const EIO: i32 = 5;
+
+/// Runs `session` on `port` until the port closes or `shutdown` completes.
+pub async fn run<P, G>(
+    port: &mut P,
+    session: &mut Session<G>,
+    shutdown: impl Future<Output = ()>,
+) -> std::io::Result<SerialSummary>
+where
+    P: AsyncRead + AsyncWrite + Unpin,
+    G: GainSchedule,
+{
+    let epoch = Instant::now();
+    let now_us = || epoch.elapsed().as_micros() as u64;
+    let mut decoder: Decoder = Decoder::new();
+    let mut rx = [0u8; 512];
+    // Replies of one read are written together: one syscall per burst, not per frame.
+    let mut tx: Vec<u8> = Vec::with_capacity(4 * MAX_FRAME_LEN);
+    let mut frames_in = 0u64;
+    let mut frames_out = 0u64;
+    let mut poll = tokio::time::interval(POLL_PERIOD);
+    poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    tokio::pin!(shutdown);
+
+    let mut queue = |tx: &mut Vec<u8>, frame: Frame| {
+        let mut wire = [0u8; MAX_FRAME_LEN];
+        // Every message the session builds fits MAX_FRAME_LEN by construction.
+        if let Ok(n) = encode_frame(&frame, &mut wire) {
+            tx.extend_from_slice(&wire[..n]);
+            frames_out += 1;
+        }
+    };
+    let end = loop {
+        tokio::select! {
+            biased;
+            _ = &mut shutdown => break EndReason::Shutdown,
+            read = port.read(&mut rx) => match read {
+                Ok(0) => break EndReason::PortClosed,
+                Ok(n) => {
+                    let now = now_us();
+                    decoder.push(&rx[..n], |frame| {
+                        frames_in += 1;
+                        session.on_frame(&frame, now, &mut |reply| queue(&mut tx, reply));
+                    });
+                }
+                Err(e) if e.raw_os_error() == Some(EIO) => break EndReason::PortClosed,
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock) => {}
+                Err(e) => return Err(e),
+            },
+            _ = poll.tick() => session.poll(now_us(), &mut |reply| queue(&mut tx, reply)),
+        }
+        if !tx.is_empty() {
+            match port.write_all(&tx).await {
+                Ok(()) => {}
+                Err(e) if e.raw_os_error() == Some(EIO) => break EndReason::PortClosed,
+                Err(e) => return Err(e),
+            }
+            tx.clear();
+        }
+    };
+    Ok(SerialSummary {
+        end,
+        frames_in,
+        frames_out,
+        decoder: *decoder.stats(),
+    })
+}
