@@ -179,7 +179,10 @@ impl<const N: usize> Decoder<N> {
         self.overflow = false;
     }
 
-    /// Octets of the current partial chunk (0 right after a delimiter).
+    /// Octets of the current partial chunk (0 right after a delimiter). Diagnostic only: while
+    /// an oversize chunk is being discarded it depends on how the octets were delivered (one
+    /// long `push` drops them at once, `feed` holds up to `N`); the frames, errors and counters
+    /// never depend on chunking.
     pub const fn pending(&self) -> usize {
         self.len
     }
