@@ -252,3 +252,106 @@ fn design_refuses_bad_specs_with_exit_2() {
         assert!(!out.stderr.is_empty());
     }
 }
+
+const FAILING_CAMPAIGN: &str = r#"{
+  "name": "strict",
+  "link": "in-process",
+  "scenarios": [{
+    "name": "push",
+    "duration_s": 3.0,
+    "disturbance": [{"type": "half_sine", "start_s": 0.5, "duration_s": 1.0, "peak_n": 30}],
+    "criteria": [
+      {"metric": "max_tilt_deg", "op": "<", "limit": 0.5},
+      {"metric": "fell", "op": "==", "limit": 0}
+    ]
+  }]
+}"#;
+
+#[test]
+fn run_a_preset_exits_0_and_writes_json_and_junit() {
+    let junit = temp_file("paper-b.xml", "");
+    let out = wiprig(&[
+        "run",
+        "paper-b",
+        "--link",
+        "in-process",
+        "--json",
+        "-",
+        "--junit",
+        junit.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["campaign"]["name"], "paper-b");
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert!(runs.iter().all(|r| r["verdict"] == "pass"));
+    assert!(runs[1]["metrics"]["max_tilt_rad"].as_f64().unwrap() <= 0.35);
+    assert_eq!(runs[1]["criteria"][0]["metric"], "tilt_bound_held");
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    assert!(
+        xml.contains("<testsuite name=\"paper-b\" tests=\"7\" failures=\"0\" errors=\"0\">"),
+        "{xml}"
+    );
+    let summary = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        summary.contains("hfmc-on") && summary.contains("pass"),
+        "{summary}"
+    );
+}
+
+#[test]
+fn run_exits_1_when_a_criterion_fails_and_says_which() {
+    let campaign = temp_file("strict.json", FAILING_CAMPAIGN);
+    let junit = temp_file("strict.xml", "");
+    let csv_dir = campaign.with_file_name("csv");
+    let out = wiprig(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--junit",
+        junit.to_str().unwrap(),
+        "--csv-dir",
+        csv_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("max_tilt_deg"));
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    assert!(
+        xml.contains("failures=\"2\""),
+        "the run and its criterion fail: {xml}"
+    );
+    let csv = std::fs::read_to_string(csv_dir.join("strict-push.csv")).unwrap();
+    assert!(csv.starts_with(
+        "t,phi,phi_dot,theta,theta_dot,theta_hat,fd_true,fd_hat,td_true,td_hat,voltage,phi_ref\n"
+    ));
+    assert_eq!(csv.lines().count(), 3001);
+}
+
+#[test]
+fn run_exits_2_on_a_bad_campaign_naming_the_field() {
+    let bad = temp_file(
+        "bad-campaign.json",
+        &FAILING_CAMPAIGN.replace("\"duration_s\": 3.0", "\"duration_s\": 0"),
+    );
+    let out = wiprig(&["run", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("scenarios[0].duration_s"));
+    let out = wiprig(&["run", "no-such-preset"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("paper-a"),
+        "lists the presets"
+    );
+    let out = wiprig(&["presets"]);
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("paper-b"));
+}

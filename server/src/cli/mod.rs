@@ -3,6 +3,7 @@
 
 mod design;
 mod model;
+mod run;
 mod serve;
 mod simulate;
 
@@ -27,6 +28,10 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Design the controller (LQR, discrete LQR, observer) and print gains as JSON or a C header.
     Design(design::DesignArgs),
+    /// Run a campaign file or a preset on the rig and judge it (exit 0 pass, 1 fail, 2 error).
+    Run(run::RunArgs),
+    /// List the built-in presets.
+    Presets,
     /// Run the HTTP API server.
     Serve(serve::ServeArgs),
 }
@@ -46,6 +51,17 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        Command::Run(args) => {
+            return match run::run(&args) {
+                Ok(run::Outcome::AllPassed) => ExitCode::SUCCESS,
+                Ok(run::Outcome::SomeFailed) => ExitCode::from(1),
+                Err(e) => {
+                    eprintln!("wiprig: error: {e:#}");
+                    ExitCode::from(2)
+                }
+            };
+        }
+        Command::Presets => list_presets(),
         Command::Model(args) => model::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Serve(args) => serve::run(&args),
@@ -58,6 +74,14 @@ pub fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+fn list_presets() -> anyhow::Result<()> {
+    let mut out = String::new();
+    for (name, about) in crate::rig::presets::PRESETS {
+        out.push_str(&format!("{name:<10} {about}\n"));
+    }
+    emit(&out)
 }
 
 /// Writes command output to stdout. A closed pipe (`wiprig model | head`) ends the output

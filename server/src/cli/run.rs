@@ -1,0 +1,262 @@
+//! `wiprig run <campaign.json | preset>`: runs a campaign on the rig and judges it.
+//! Exit 0 when every criterion of every run passed, 1 when one failed, 2 on an error.
+
+use crate::rig::campaign;
+use crate::rig::link::LinkKind;
+use crate::rig::lockstep::{RigError, RunEnd, RunResult};
+use crate::rig::presets;
+use crate::rig::spec::{CampaignSpec, TimingMode};
+use anyhow::Context;
+use clap::Args;
+use serde_json::json;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// A campaign file (JSON) or a preset name (`wiprig presets` lists them).
+    campaign: String,
+    /// Override the link: in-process, wire, pty, serial:PATH[@BAUD].
+    #[arg(long)]
+    link: Option<LinkKind>,
+    /// Override the timing mode.
+    #[arg(long, value_parser = ["lockstep", "realtime"])]
+    mode: Option<String>,
+    /// Override the control rate (Hz).
+    #[arg(long)]
+    rate_hz: Option<u32>,
+    /// Override the seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write the results as JSON to this file (`-` for stdout).
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Write JUnit XML (one testcase per run and per criterion).
+    #[arg(long, value_name = "FILE")]
+    junit: Option<PathBuf>,
+    /// Write each run's full-rate series as CSV into this folder.
+    #[arg(long, value_name = "DIR")]
+    csv_dir: Option<PathBuf>,
+}
+
+/// Outcome for the exit code.
+pub enum Outcome {
+    AllPassed,
+    SomeFailed,
+}
+
+fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
+    let mut spec = match presets::preset(&args.campaign) {
+        Some(spec) => spec,
+        None => {
+            let text = std::fs::read_to_string(&args.campaign).with_context(|| {
+                let names: Vec<_> = presets::PRESETS.iter().map(|(n, _)| *n).collect();
+                format!(
+                    "`{}` is neither a preset ({}) nor a readable campaign file",
+                    args.campaign,
+                    names.join(", ")
+                )
+            })?;
+            CampaignSpec::from_json(&text).with_context(|| args.campaign.clone())?
+        }
+    };
+    if let Some(link) = &args.link {
+        spec.link = link.clone();
+    }
+    if let Some(mode) = &args.mode {
+        spec.timing.mode = if mode == "realtime" {
+            TimingMode::Realtime
+        } else {
+            TimingMode::Lockstep
+        };
+    }
+    if let Some(rate) = args.rate_hz {
+        spec.timing.rate_hz = rate;
+    }
+    if let Some(seed) = args.seed {
+        spec.seed = seed;
+    }
+    spec.validate().context("campaign")?;
+    Ok(spec)
+}
+
+pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
+    let spec = load(args)?;
+    let progress = std::io::stderr().is_terminal();
+    let total = spec.scenarios.len();
+    let results = campaign::run_campaign(&spec, |i, r| {
+        let status = match r {
+            Ok(r) if r.passed => "pass",
+            Ok(_) => "FAIL",
+            Err(_) => "ERROR",
+        };
+        if progress {
+            eprintln!(
+                "[{}/{}] {} ... {}",
+                i + 1,
+                total,
+                spec.scenarios[i].name,
+                status
+            );
+        }
+    });
+    eprint!("{}", summary_table(&spec, &results));
+    if let Some(dir) = &args.csv_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        for r in results.iter().flatten() {
+            let path = dir.join(format!("{}-{}.csv", spec.name, r.scenario));
+            std::fs::write(&path, r.series.to_csv())
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&results_json(&spec, &results))? + "\n";
+        if path.as_os_str() == "-" {
+            super::emit(&text)?;
+        } else {
+            std::fs::write(path, text)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+    }
+    if let Some(path) = &args.junit {
+        std::fs::write(path, junit_xml(&spec, &results))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let Some(Err(e)) = results.iter().find(|r| r.is_err()) {
+        anyhow::bail!("a run could not be carried out: {e}");
+    }
+    Ok(if results.iter().flatten().all(|r| r.passed) {
+        Outcome::AllPassed
+    } else {
+        Outcome::SomeFailed
+    })
+}
+
+fn results_json(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) -> serde_json::Value {
+    let runs: Vec<_> = results
+        .iter()
+        .zip(&spec.scenarios)
+        .map(|(r, s)| match r {
+            Ok(r) => json!({
+                "name": format!("{}/{}", spec.name, r.scenario),
+                "scenario": r.scenario,
+                "verdict": if r.passed { "pass" } else { "fail" },
+                "end": r.end,
+                "metrics": r.metrics,
+                "criteria": r.criteria,
+                "timing": r.timing,
+                "firmware": r.firmware,
+                "faults": r.faults,
+                "seed": r.seed,
+                "link": r.link,
+            }),
+            Err(e) => json!({"name": format!("{}/{}", spec.name, s.name), "scenario": s.name, "verdict": "error", "error": e.to_string()}),
+        })
+        .collect();
+    json!({"campaign": spec, "runs": runs})
+}
+
+fn summary_table(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) -> String {
+    let mut out = format!(
+        "{:<24} {:>7} {:>10} {:>12} {:>12}  criteria\n",
+        "scenario", "verdict", "max tilt", "final phi", "F_d rms err"
+    );
+    for (r, s) in results.iter().zip(&spec.scenarios) {
+        match r {
+            Ok(r) => {
+                let failed: Vec<_> = r
+                    .criteria
+                    .iter()
+                    .filter(|v| !v.passed)
+                    .map(|v| v.message.clone())
+                    .collect();
+                let verdict = if r.passed { "pass" } else { "FAIL" };
+                let end = match &r.end {
+                    RunEnd::Completed => String::new(),
+                    RunEnd::LinkLost { at_s, message } => {
+                        format!(" (link lost at {at_s:.3} s: {message})")
+                    }
+                };
+                out.push_str(&format!(
+                    "{:<24} {:>7} {:>8.2} ° {:>8.2} rad {:>10.2} N  {}{}\n",
+                    r.scenario,
+                    verdict,
+                    r.metrics.max_tilt_deg,
+                    r.metrics.final_phi_rad,
+                    r.metrics.fd_error_rms_n,
+                    if failed.is_empty() {
+                        format!("{} passed", r.criteria.len())
+                    } else {
+                        failed.join("; ")
+                    },
+                    end
+                ));
+            }
+            Err(e) => out.push_str(&format!("{:<24} {:>7}  {e}\n", s.name, "ERROR")),
+        }
+    }
+    out
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// JUnit XML: a testsuite per campaign, a testcase per run and one per criterion.
+fn junit_xml(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) -> String {
+    let mut cases = String::new();
+    let (mut tests, mut failures, mut errors) = (0, 0, 0);
+    for (r, s) in results.iter().zip(&spec.scenarios) {
+        let class = xml_escape(&format!("{}.{}", spec.name, s.name));
+        tests += 1;
+        match r {
+            Ok(r) => {
+                let time = r.metrics.duration_s;
+                if r.passed {
+                    cases.push_str(&format!(
+                        "  <testcase classname=\"{class}\" name=\"run\" time=\"{time}\"/>\n"
+                    ));
+                } else {
+                    failures += 1;
+                    let why = match &r.end {
+                        RunEnd::LinkLost { message, .. } => format!("link lost: {message}"),
+                        RunEnd::Completed => "a criterion failed".to_string(),
+                    };
+                    cases.push_str(&format!(
+                        "  <testcase classname=\"{class}\" name=\"run\" time=\"{time}\"><failure message=\"{}\"/></testcase>\n",
+                        xml_escape(&why)
+                    ));
+                }
+                for v in &r.criteria {
+                    tests += 1;
+                    let name = xml_escape(&format!("{} {} {}", v.metric, v.op, v.limit));
+                    if v.passed {
+                        cases.push_str(&format!(
+                            "  <testcase classname=\"{class}\" name=\"{name}\"/>\n"
+                        ));
+                    } else {
+                        failures += 1;
+                        cases.push_str(&format!(
+                            "  <testcase classname=\"{class}\" name=\"{name}\"><failure message=\"{}\"/></testcase>\n",
+                            xml_escape(&v.message)
+                        ));
+                    }
+                }
+            }
+            Err(e) => {
+                errors += 1;
+                cases.push_str(&format!(
+                    "  <testcase classname=\"{class}\" name=\"run\"><error message=\"{}\"/></testcase>\n",
+                    xml_escape(&e.to_string())
+                ));
+            }
+        }
+    }
+    format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuite name=\"{}\" tests=\"{tests}\" failures=\"{failures}\" errors=\"{errors}\">\n{cases}</testsuite>\n",
+        xml_escape(&spec.name)
+    )
+}

@@ -1,0 +1,127 @@
+//! Links between the rig and the device under test. All carry the same protocol frames; they
+//! differ in what sits between: nothing (`in-process`), the codec (`wire`), a pseudo-terminal
+//! and a separate firmware process (`pty`), or a real UART (`serial`).
+//!
+//! The loops only see [`Link`]: send a frame, receive the next one within a timeout. That keeps
+//! the lockstep loop identical whatever the transport, which is what makes the links' results
+//! comparable.
+
+mod in_process;
+mod pty;
+mod wire;
+
+pub use in_process::InProcessLink;
+pub use pty::{FirmwareCommand, PtyLink, SerialLink};
+pub use wire::WireLink;
+
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+use wiprig_protocol::{DecoderStats, Frame};
+
+/// Why a link failed. A lost link ends the run with its data so far.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("link lost: {0}")]
+    Lost(String),
+    #[error("cannot open the link: {0}")]
+    Open(String),
+    #[error("link I/O: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Which link a campaign uses, as written in a spec or on the command line.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum LinkKind {
+    InProcess,
+    Wire,
+    Pty,
+    /// A real serial device: path and baud rate.
+    Serial {
+        path: String,
+        baud: u32,
+    },
+}
+
+impl LinkKind {
+    pub const DEFAULT_SERIAL_BAUD: u32 = 460_800;
+
+    /// Whether the link's DUT runs on the rig's simulated clock (deterministic, no wall time).
+    pub fn is_simulated(&self) -> bool {
+        matches!(self, LinkKind::InProcess | LinkKind::Wire)
+    }
+}
+
+impl std::str::FromStr for LinkKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "in-process" => Ok(LinkKind::InProcess),
+            "wire" => Ok(LinkKind::Wire),
+            "pty" => Ok(LinkKind::Pty),
+            _ => {
+                let Some(rest) = s.strip_prefix("serial:") else {
+                    return Err(format!(
+                        "unknown link `{s}` (expected in-process, wire, pty or serial:PATH[@BAUD])"
+                    ));
+                };
+                let (path, baud) = match rest.rsplit_once('@') {
+                    Some((p, b)) => (
+                        p,
+                        b.parse::<u32>()
+                            .map_err(|_| format!("link `{s}`: baud `{b}` is not a number"))?,
+                    ),
+                    None => (rest, Self::DEFAULT_SERIAL_BAUD),
+                };
+                if path.is_empty() || baud == 0 {
+                    return Err(format!(
+                        "link `{s}`: needs a device path and a non-zero baud"
+                    ));
+                }
+                Ok(LinkKind::Serial {
+                    path: path.to_string(),
+                    baud,
+                })
+            }
+        }
+    }
+}
+
+impl TryFrom<String> for LinkKind {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<LinkKind> for String {
+    fn from(k: LinkKind) -> String {
+        k.to_string()
+    }
+}
+
+impl std::fmt::Display for LinkKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkKind::InProcess => f.write_str("in-process"),
+            LinkKind::Wire => f.write_str("wire"),
+            LinkKind::Pty => f.write_str("pty"),
+            LinkKind::Serial { path, baud } => write!(f, "serial:{path}@{baud}"),
+        }
+    }
+}
+
+/// One transport to a DUT.
+pub trait Link {
+    /// Sends one rig -> DUT frame.
+    fn send(&mut self, frame: &Frame) -> Result<(), LinkError>;
+    /// The next DUT -> rig frame, waiting at most `timeout` (simulated links answer at once or
+    /// not at all). `Ok(None)` on timeout.
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError>;
+    /// The rig's simulated time, for DUTs that run on it (in-process links); others ignore it.
+    fn set_time_us(&mut self, _now_us: u64) {}
+    /// Counters of the rig-side decoder (CRC errors and the like); zero where nothing is decoded.
+    fn decoder_stats(&self) -> DecoderStats {
+        DecoderStats::default()
+    }
+}

@@ -1,0 +1,251 @@
+//! Byte-stream links through tokio-serial: `serial:PATH@BAUD` opens a real device (the TMS320
+//! board behind a USB-UART); `pty` creates a pseudo-terminal pair, spawns a firmware process on
+//! its device path and talks to it exactly as to a board. Both run the same code: that is the
+//! point of testing over a PTY.
+//!
+//! The rig's loops are synchronous (the real-time one on its own OS thread), so each link owns a
+//! small current-thread tokio runtime and blocks on it per operation.
+
+use super::{Link, LinkError};
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio_serial::{SerialPort, SerialPortBuilderExt, SerialStream};
+use wiprig_protocol::{Decoder, DecoderStats, Frame, MAX_FRAME_LEN, encode_frame};
+
+/// `EIO`: how a PTY reports that its other side is gone.
+const EIO: i32 = 5;
+
+/// The shared part: a serial stream, its runtime and the rig-side decoder.
+struct StreamLink {
+    runtime: tokio::runtime::Runtime,
+    port: SerialStream,
+    decoder: Decoder,
+    pending: VecDeque<Frame>,
+}
+
+impl StreamLink {
+    fn send(&mut self, frame: &Frame) -> Result<(), LinkError> {
+        let mut wire = [0u8; MAX_FRAME_LEN];
+        let n = encode_frame(frame, &mut wire)
+            .map_err(|e| LinkError::Lost(format!("cannot encode a rig frame: {e}")))?;
+        let port = &mut self.port;
+        self.runtime
+            .block_on(port.write_all(&wire[..n]))
+            .map_err(closed_or_io)
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError> {
+        let deadline = Instant::now() + timeout;
+        let mut buf = [0u8; 256];
+        loop {
+            if let Some(f) = self.pending.pop_front() {
+                return Ok(Some(f));
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            let port = &mut self.port;
+            let read = self
+                .runtime
+                .block_on(async { tokio::time::timeout(left, port.read(&mut buf)).await });
+            match read {
+                Err(_elapsed) => return Ok(None),
+                Ok(Ok(0)) => return Err(LinkError::Lost("the DUT closed the port".into())),
+                Ok(Ok(n)) => {
+                    let pending = &mut self.pending;
+                    self.decoder.push(&buf[..n], |f| pending.push_back(f));
+                }
+                Ok(Err(e)) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Ok(Err(e)) => return Err(closed_or_io(e)),
+            }
+        }
+    }
+}
+
+fn closed_or_io(e: std::io::Error) -> LinkError {
+    if e.raw_os_error() == Some(EIO) {
+        LinkError::Lost("the DUT side of the port is closed".into())
+    } else {
+        LinkError::Io(e)
+    }
+}
+
+fn current_thread_runtime() -> Result<tokio::runtime::Runtime, LinkError> {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| LinkError::Open(format!("cannot start the link runtime: {e}")))
+}
+
+/// A real serial device.
+pub struct SerialLink(StreamLink);
+
+impl SerialLink {
+    pub fn open(path: &str, baud: u32) -> Result<Self, LinkError> {
+        let runtime = current_thread_runtime()?;
+        let port = {
+            let _guard = runtime.enter();
+            tokio_serial::new(path, baud)
+                .open_native_async()
+                .map_err(|e| LinkError::Open(format!("{path}: {e}")))?
+        };
+        Ok(Self(StreamLink {
+            runtime,
+            port,
+            decoder: Decoder::new(),
+            pending: VecDeque::new(),
+        }))
+    }
+}
+
+impl Link for SerialLink {
+    fn send(&mut self, frame: &Frame) -> Result<(), LinkError> {
+        self.0.send(frame)
+    }
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError> {
+        self.0.recv(timeout)
+    }
+    fn decoder_stats(&self) -> DecoderStats {
+        *self.0.decoder.stats()
+    }
+}
+
+/// The firmware program a `pty` link runs: an executable and its arguments; the link appends
+/// `--port PATH`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FirmwareCommand {
+    pub program: PathBuf,
+    pub args: Vec<String>,
+}
+
+impl FirmwareCommand {
+    /// The Rust firmware binary: `$WIPRIG_FIRMWARE`, else `wiprig-firmware` next to the running
+    /// executable (or one directory up, where cargo puts binaries relative to test executables),
+    /// else from `PATH`.
+    pub fn rust_firmware() -> Self {
+        if let Some(p) = std::env::var_os("WIPRIG_FIRMWARE") {
+            return Self {
+                program: p.into(),
+                args: vec![],
+            };
+        }
+        let name = "wiprig-firmware";
+        let beside = std::env::current_exe().ok().and_then(|exe| {
+            let dir = exe.parent()?.to_path_buf();
+            [dir.join(name), dir.parent()?.join(name)]
+                .into_iter()
+                .find(|p| p.is_file())
+        });
+        Self {
+            program: beside.unwrap_or_else(|| name.into()),
+            args: vec![],
+        }
+    }
+}
+
+/// A firmware process on a pseudo-terminal.
+pub struct PtyLink {
+    stream: StreamLink,
+    child: Child,
+}
+
+/// posix_openpt does not set close-on-exec; without it the firmware inherits the master side
+/// and never sees the rig hang up.
+fn close_on_exec(port: &SerialStream) -> Result<(), LinkError> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: fcntl on a descriptor this process owns; no memory is passed.
+    let rc = unsafe { libc::fcntl(port.as_raw_fd(), libc::F_SETFD, libc::FD_CLOEXEC) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(LinkError::Open("fcntl(FD_CLOEXEC) failed".into()))
+    }
+}
+
+impl PtyLink {
+    /// How long the firmware may take to open its port and say so.
+    const STARTUP_TIMEOUT: Duration = Duration::from_secs(20);
+
+    pub fn spawn(firmware: &FirmwareCommand) -> Result<Self, LinkError> {
+        let runtime = current_thread_runtime()?;
+        let (master, slave) = {
+            let _guard = runtime.enter();
+            SerialStream::pair()
+                .map_err(|e| LinkError::Open(format!("cannot create a PTY pair: {e}")))?
+        };
+        close_on_exec(&master)?;
+        close_on_exec(&slave)?;
+        let path = slave
+            .name()
+            .ok_or_else(|| LinkError::Open("the PTY has no device path".into()))?;
+        let mut child = Command::new(&firmware.program)
+            .args(&firmware.args)
+            .args(["--port", &path])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| {
+                LinkError::Open(format!(
+                    "cannot start firmware {}: {e}",
+                    firmware.program.display()
+                ))
+            })?;
+        // Wait for the firmware to report its port open (its first stderr line), on a thread so
+        // a silent firmware cannot hang the rig.
+        let stderr = child.stderr.take().expect("stderr was piped");
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut lines = BufReader::new(stderr).lines();
+            let first = lines.next().and_then(Result::ok);
+            let _ = tx.send(first);
+            // Keep draining so the firmware never blocks on a full stderr pipe.
+            for _ in lines {}
+        });
+        match rx.recv_timeout(Self::STARTUP_TIMEOUT) {
+            Ok(Some(line)) if line.contains("listening") => {}
+            other => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(LinkError::Open(format!(
+                    "firmware {} did not start: {other:?}",
+                    firmware.program.display()
+                )));
+            }
+        }
+        drop(slave);
+        Ok(Self {
+            stream: StreamLink {
+                runtime,
+                port: master,
+                decoder: Decoder::new(),
+                pending: VecDeque::new(),
+            },
+            child,
+        })
+    }
+}
+
+impl Link for PtyLink {
+    fn send(&mut self, frame: &Frame) -> Result<(), LinkError> {
+        self.stream.send(frame)
+    }
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError> {
+        self.stream.recv(timeout)
+    }
+    fn decoder_stats(&self) -> DecoderStats {
+        *self.stream.decoder.stats()
+    }
+}
+
+impl Drop for PtyLink {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

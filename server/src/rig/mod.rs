@@ -1,0 +1,12 @@
+//! The rig engine: links to the DUT, the lockstep loop, metrics and criteria, campaign specs and
+//! presets. Usable without the HTTP server (`wiprig run`).
+
+pub mod campaign;
+pub mod criteria;
+pub mod link;
+pub mod lockstep;
+pub mod metrics;
+pub mod presets;
+pub mod series;
+pub mod spec;
+pub mod timing;

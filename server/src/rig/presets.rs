@@ -1,0 +1,80 @@
+//! Built-in campaigns reproducing the paper's experiments (DESIGN.md, "Built-in presets").
+
+use super::spec::CampaignSpec;
+
+/// Names and one-line descriptions of the presets.
+pub const PRESETS: [(&str, &str); 2] = [
+    (
+        "paper-a",
+        "static force staircase: 0.5 kg weights every 6.5 s at d, HFMC off (paper Figs. 8-9)",
+    ),
+    (
+        "paper-b",
+        "a 50 N, 1 s human push at d, HFMC off vs on (paper Fig. 10)",
+    ),
+];
+
+/// The preset's campaign spec as JSON text (what `wiprig run paper-b` runs).
+pub fn preset_json(name: &str) -> Option<&'static str> {
+    match name {
+        "paper-a" => Some(PAPER_A),
+        "paper-b" => Some(PAPER_B),
+        _ => None,
+    }
+}
+
+/// The parsed preset.
+pub fn preset(name: &str) -> Option<CampaignSpec> {
+    // The presets are part of the build: a preset that does not parse is a bug caught by tests.
+    preset_json(name).map(|text| CampaignSpec::from_json(text).expect("built-in preset is valid"))
+}
+
+/// Six weights (the 20 deg bound holds up to about 6.8): each adds 4.905 N at d, about 3.04 deg
+/// of lean and 3.43 N m of torque. The per-step estimate must be within 10 % of the true torque.
+const PAPER_A: &str = r#"{
+  "name": "paper-a",
+  "description": "Static force staircase (paper Exp. A): 0.5 kg weights hung at d every 6.5 s, HFMC off; per-step true vs estimated torque.",
+  "seed": 1,
+  "controller": {"hfmc": false},
+  "scenarios": [{
+    "name": "staircase",
+    "duration_s": 43.0,
+    "disturbance": {"segments": [
+      {"type": "staircase", "start_s": 2.0, "mass_per_step_kg": 0.5, "interval_s": 6.5, "count": 6}
+    ]},
+    "criteria": [
+      {"metric": "tilt_bound_held", "op": "==", "limit": 1},
+      {"metric": "step_td_error_max_rel", "op": "<=", "limit": 0.1}
+    ]
+  }]
+}"#;
+
+/// Without HFMC the push tips the robot past 20 deg; with it the robot yields about -10 rad of
+/// wheel travel and stays near 0.3 rad.
+const PAPER_B: &str = r#"{
+  "name": "paper-b",
+  "description": "Human push at the upper part (paper Exp. B): 50 N, 1 s half-sine at d; HFMC off exceeds the 20 deg bound, HFMC on yields.",
+  "seed": 2,
+  "controller": {"h": -0.4, "dead_zone_n": [5.0, 15.0]},
+  "scenarios": [
+    {
+      "name": "hfmc-off",
+      "duration_s": 10.0,
+      "controller": {"hfmc": false},
+      "disturbance": {"segments": [{"type": "half_sine", "start_s": 1.0, "duration_s": 1.0, "peak_n": 50.0}]},
+      "criteria": [{"metric": "tilt_bound_held", "op": "==", "limit": 0}]
+    },
+    {
+      "name": "hfmc-on",
+      "duration_s": 60.0,
+      "controller": {"hfmc": true},
+      "disturbance": {"segments": [{"type": "half_sine", "start_s": 1.0, "duration_s": 1.0, "peak_n": 50.0}]},
+      "criteria": [
+        {"metric": "tilt_bound_held", "op": "==", "limit": 1},
+        {"metric": "max_tilt_rad", "op": "<=", "limit": 0.35},
+        {"metric": "final_phi_rad", "op": "<=", "limit": -5.0},
+        {"metric": "final_phi_rad", "op": ">=", "limit": -15.0}
+      ]
+    }
+  ]
+}"#;

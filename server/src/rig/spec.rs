@@ -1,0 +1,328 @@
+//! The campaign spec (JSON): what to emulate, how to reach the DUT, what to push it with and
+//! what counts as passing. Unknown fields are rejected and every bad value is named by its path
+//! (`scenarios[1].duration_s`), because a typo in a test spec must not silently test something
+//! else.
+
+use super::criteria::Criterion;
+use super::link::LinkKind;
+use serde::{Deserialize, Serialize};
+use wiprig_firmware::controller::ObserverChoice;
+use wiprig_plant_emulator::{Params, PlantConfig, ScriptSpec, SensorConfig};
+use wiprig_protocol::{Configure, DeadZone, ObserverKind};
+
+/// A spec error, naming the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct SpecError {
+    pub field: String,
+    pub reason: String,
+}
+
+fn bad(field: impl Into<String>, reason: impl Into<String>) -> SpecError {
+    SpecError {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimingMode {
+    /// The rig waits for the reply to frame k before stepping: deterministic, as fast as possible.
+    #[default]
+    Lockstep,
+    /// Fixed-rate loop on a dedicated thread; the DUT free-runs.
+    Realtime,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TimingSpec {
+    pub mode: TimingMode,
+    pub rate_hz: u32,
+    /// Lockstep: how long to wait for the reply to a frame before counting it lost.
+    pub reply_timeout_ms: u32,
+}
+
+impl Default for TimingSpec {
+    fn default() -> Self {
+        Self {
+            mode: TimingMode::Lockstep,
+            rate_hz: 1000,
+            reply_timeout_ms: 1000,
+        }
+    }
+}
+
+/// Controller settings sent with `Configure`; absent fields keep the firmware's defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerSpec {
+    pub hfmc: Option<bool>,
+    /// HFMC gain H (rad per N s, negative).
+    pub h: Option<f64>,
+    /// HFMC dead zone [lower, upper] (N).
+    pub dead_zone_n: Option<[f64; 2]>,
+    pub observer: Option<ObserverChoice>,
+    /// Observer pole magnitude (1/s).
+    pub observer_pole: Option<f64>,
+}
+
+impl ControllerSpec {
+    /// `other`'s fields where set, else ours.
+    pub fn merged(&self, other: &ControllerSpec) -> ControllerSpec {
+        ControllerSpec {
+            hfmc: other.hfmc.or(self.hfmc),
+            h: other.h.or(self.h),
+            dead_zone_n: other.dead_zone_n.or(self.dead_zone_n),
+            observer: other.observer.or(self.observer),
+            observer_pole: other.observer_pole.or(self.observer_pole),
+        }
+    }
+
+    fn validate(&self, path: &str) -> Result<(), SpecError> {
+        if let Some(h) = self.h
+            && !(h.is_finite() && (-10.0..=0.0).contains(&h))
+        {
+            return Err(bad(
+                format!("{path}.h"),
+                format!("must be in [-10, 0] rad/(N s) (negative: F_d points toward -x), got {h}"),
+            ));
+        }
+        if let Some([lo, hi]) = self.dead_zone_n
+            && !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi >= lo && hi < 4.0e6)
+        {
+            return Err(bad(
+                format!("{path}.dead_zone_n"),
+                format!("must be [lower, upper] with 0 <= lower <= upper, got [{lo}, {hi}]"),
+            ));
+        }
+        if let Some(p) = self.observer_pole
+            && !(p.is_finite() && p > 0.0 && p <= 2000.0)
+        {
+            return Err(bad(
+                format!("{path}.observer_pole"),
+                format!("must be in (0, 2000] 1/s, got {p}"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The protocol message (integers in wire units).
+    pub fn to_configure(&self) -> Configure {
+        Configure {
+            hfmc_enabled: self.hfmc,
+            observer: self.observer.map(|c| match c {
+                ObserverChoice::Moment => ObserverKind::Moment,
+                ObserverChoice::MinNorm => ObserverKind::MinNorm,
+                ObserverChoice::WheelRow => ObserverKind::WheelRow,
+            }),
+            h_gain_urad_per_ns: self.h.map(|h| (h * 1e6).round() as i32),
+            dead_zone: self.dead_zone_n.map(|[lo, hi]| DeadZone {
+                lower_mn: (lo * 1e3).round() as u32,
+                upper_mn: (hi * 1e3).round() as u32,
+            }),
+            observer_pole_mrad_s: self.observer_pole.map(|p| -(p * 1e3).round() as i32),
+        }
+    }
+}
+
+/// The emulated robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantSpec {
+    /// A parameter set in the parameter-file format (`{"base": "reference", "M": 27}`).
+    pub params: serde_json::Value,
+    pub substeps: u32,
+    pub fall_angle_deg: f64,
+    pub armature_inductance_h: Option<f64>,
+    pub sensors: SensorConfig,
+}
+
+impl Default for PlantSpec {
+    fn default() -> Self {
+        Self {
+            params: serde_json::json!({"base": "reference"}),
+            substeps: 1,
+            fall_angle_deg: PlantConfig::DEFAULT_FALL_ANGLE_RAD.to_degrees(),
+            armature_inductance_h: None,
+            sensors: SensorConfig::default(),
+        }
+    }
+}
+
+impl PlantSpec {
+    pub fn params(&self) -> Result<Params, SpecError> {
+        Params::from_json(&self.params.to_string()).map_err(|e| bad("plant.params", e.to_string()))
+    }
+
+    pub fn config(&self) -> Result<PlantConfig, SpecError> {
+        let mut c = PlantConfig::new(self.params()?);
+        if self.substeps == 0 || self.substeps > 1000 {
+            return Err(bad(
+                "plant.substeps",
+                format!("must be in 1..=1000, got {}", self.substeps),
+            ));
+        }
+        c.substeps = self.substeps;
+        if !(self.fall_angle_deg > 0.0 && self.fall_angle_deg <= 90.0) {
+            return Err(bad(
+                "plant.fall_angle_deg",
+                format!("must be in (0, 90], got {}", self.fall_angle_deg),
+            ));
+        }
+        c.fall_angle_rad = self.fall_angle_deg.to_radians();
+        if let Some(l) = self.armature_inductance_h
+            && !(l.is_finite() && l > 0.0)
+        {
+            return Err(bad(
+                "plant.armature_inductance_h",
+                format!("must be > 0 H, got {l}"),
+            ));
+        }
+        c.armature_inductance_h = self.armature_inductance_h;
+        self.sensors
+            .validate()
+            .map_err(|e| bad("plant", e.to_string()))?;
+        Ok(c)
+    }
+}
+
+/// One scenario: a run of `duration_s` with a disturbance script and pass criteria.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    pub name: String,
+    pub duration_s: f64,
+    /// Initial [phi, phi_dot, theta, theta_dot] (rad, rad/s).
+    #[serde(default)]
+    pub x0: [f64; 4],
+    #[serde(default, deserialize_with = "script_with_located_errors")]
+    pub disturbance: ScriptSpec,
+    /// Overrides of the campaign's controller settings.
+    #[serde(default)]
+    pub controller: ControllerSpec,
+    #[serde(default = "default_tilt_limit")]
+    pub tilt_limit_deg: f64,
+    #[serde(default)]
+    pub criteria: Vec<Criterion>,
+}
+
+/// Parses a disturbance script with the plant crate's own parser, which names the segment and
+/// field of a mistake (serde loses the path inside the internally tagged segment enum).
+fn script_with_located_errors<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<ScriptSpec, D::Error> {
+    let value = serde_json::Value::deserialize(d)?;
+    ScriptSpec::from_json(&value.to_string()).map_err(serde::de::Error::custom)
+}
+
+fn default_tilt_limit() -> f64 {
+    20.0
+}
+
+/// A whole campaign.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignSpec {
+    pub name: String,
+    #[serde(default)]
+    pub description: Option<String>,
+    /// Seed of every random source (sensor noise); the same seed gives the same series.
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub plant: PlantSpec,
+    #[serde(default = "default_link")]
+    pub link: LinkKind,
+    #[serde(default)]
+    pub timing: TimingSpec,
+    #[serde(default)]
+    pub controller: ControllerSpec,
+    pub scenarios: Vec<ScenarioSpec>,
+}
+
+fn default_link() -> LinkKind {
+    LinkKind::Wire
+}
+
+/// Longest scenario accepted (s): an hour at 1 kHz is 3.6 M samples per channel.
+const MAX_DURATION_S: f64 = 3600.0;
+
+impl CampaignSpec {
+    /// Parses and validates a campaign file.
+    pub fn from_json(text: &str) -> Result<Self, SpecError> {
+        // serde alone reports a line and column; the path (`scenarios[0].duration_s`) is what
+        // a person fixing the file needs.
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let spec: CampaignSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let field = if path.is_empty() || path == "." {
+                "campaign".to_string()
+            } else {
+                path
+            };
+            bad(field, e.into_inner().to_string())
+        })?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    pub fn validate(&self) -> Result<(), SpecError> {
+        if self.name.trim().is_empty() {
+            return Err(bad("name", "must not be empty"));
+        }
+        self.plant.config()?;
+        if !(1..=20_000).contains(&self.timing.rate_hz) {
+            return Err(bad(
+                "timing.rate_hz",
+                format!("must be in 1..=20000, got {}", self.timing.rate_hz),
+            ));
+        }
+        if self.timing.reply_timeout_ms == 0 {
+            return Err(bad("timing.reply_timeout_ms", "must be > 0"));
+        }
+        if self.timing.mode == TimingMode::Realtime {
+            return Err(bad(
+                "timing.mode",
+                "realtime runs are not available yet in this build (use lockstep)",
+            ));
+        }
+        self.controller.validate("controller")?;
+        if self.scenarios.is_empty() {
+            return Err(bad("scenarios", "at least one scenario is needed"));
+        }
+        for (i, s) in self.scenarios.iter().enumerate() {
+            let path = format!("scenarios[{i}]");
+            if s.name.trim().is_empty() {
+                return Err(bad(format!("{path}.name"), "must not be empty"));
+            }
+            if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= MAX_DURATION_S) {
+                return Err(bad(
+                    format!("{path}.duration_s"),
+                    format!("must be in (0, {MAX_DURATION_S}] s, got {}", s.duration_s),
+                ));
+            }
+            if let Some(v) = s.x0.iter().find(|v| !v.is_finite()) {
+                return Err(bad(
+                    format!("{path}.x0"),
+                    format!("must be finite, got {v}"),
+                ));
+            }
+            if !(s.tilt_limit_deg.is_finite() && s.tilt_limit_deg > 0.0 && s.tilt_limit_deg < 90.0)
+            {
+                return Err(bad(
+                    format!("{path}.tilt_limit_deg"),
+                    format!("must be in (0, 90), got {}", s.tilt_limit_deg),
+                ));
+            }
+            s.controller.validate(&format!("{path}.controller"))?;
+            s.disturbance
+                .build()
+                .map_err(|e| bad(format!("{path}.disturbance"), e.to_string()))?;
+            super::criteria::validate(&s.criteria)
+                .map_err(|e| bad(format!("{path}.criteria"), e.to_string()))?;
+        }
+        Ok(())
+    }
+}

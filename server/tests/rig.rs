@@ -1,0 +1,186 @@
+//! The rig engine end to end: presets reproduce the paper, lockstep is deterministic, the links
+//! agree, and a DUT that dies mid-run ends the run `link_lost` with its data.
+
+use wiprig_server::rig::campaign::{open_link, run_scenario};
+use wiprig_server::rig::link::{FirmwareCommand, LinkKind, PtyLink};
+use wiprig_server::rig::lockstep::{self, RunEnd, RunResult};
+use wiprig_server::rig::presets;
+use wiprig_server::rig::spec::CampaignSpec;
+
+fn paper_b(link: LinkKind) -> CampaignSpec {
+    let mut spec = presets::preset("paper-b").unwrap();
+    spec.link = link;
+    spec
+}
+
+/// paper-b's HFMC-on scenario, shortened: the push and the yield happen in the first 6 s.
+fn short_hfmc_on(link: LinkKind) -> CampaignSpec {
+    let mut spec = paper_b(link);
+    spec.scenarios.retain(|s| s.name == "hfmc-on");
+    spec.scenarios[0].duration_s = 6.0;
+    spec
+}
+
+#[test]
+fn paper_b_without_hfmc_exceeds_the_bound_and_with_hfmc_yields() {
+    let spec = paper_b(LinkKind::Wire);
+    let off = run_scenario(&spec, 0).unwrap();
+    let on = run_scenario(&spec, 1).unwrap();
+    assert!(
+        off.passed && on.passed,
+        "{:?} {:?}",
+        off.criteria,
+        on.criteria
+    );
+    assert!(off.metrics.max_tilt_deg > 20.0 && !off.metrics.tilt_bound_held);
+    assert!(
+        on.metrics.tilt_bound_held && on.metrics.max_tilt_rad <= 0.35,
+        "{}",
+        on.metrics.max_tilt_rad
+    );
+    assert!(
+        (-15.0..=-5.0).contains(&on.metrics.final_phi_rad),
+        "{}",
+        on.metrics.final_phi_rad
+    );
+    assert_eq!(on.firmware.name, "wiprig-rs");
+    assert_eq!(on.timing.frames_lost, 0);
+    assert_eq!(on.series.len(), 60_000);
+}
+
+#[test]
+fn paper_a_per_step_estimates_are_within_ten_percent_and_the_bound_holds() {
+    let spec = presets::preset("paper-a").unwrap();
+    let r = run_scenario(&spec, 0).unwrap();
+    assert!(r.passed, "{:?}", r.criteria);
+    assert_eq!(r.metrics.steps.len(), 6);
+    for (k, step) in r.metrics.steps.iter().enumerate() {
+        let weights = (k + 1) as f64;
+        assert!((step.true_force_n - weights * 0.5 * 9.81).abs() < 1e-9);
+        let mean = step.mean_td_hat_nm.unwrap();
+        assert!(
+            (mean - step.true_torque_nm).abs() <= 0.1 * step.true_torque_nm,
+            "step {k}: {mean} vs {}",
+            step.true_torque_nm
+        );
+    }
+    assert!(r.metrics.tilt_bound_held);
+}
+
+fn assert_same_series(a: &RunResult, b: &RunResult) {
+    assert_eq!(a.series.len(), b.series.len());
+    for ch in ["theta", "phi", "fd_hat", "voltage"] {
+        let (x, y) = (a.series.channel(ch).unwrap(), b.series.channel(ch).unwrap());
+        assert!(
+            x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
+            "channel {ch} differs"
+        );
+    }
+}
+
+#[test]
+fn lockstep_is_deterministic_for_a_seed() {
+    let spec = short_hfmc_on(LinkKind::Wire);
+    let a = run_scenario(&spec, 0).unwrap();
+    let b = run_scenario(&spec, 0).unwrap();
+    assert_same_series(&a, &b);
+    let mut other_seed = spec.clone();
+    other_seed.seed += 1;
+    let c = run_scenario(&other_seed, 0).unwrap();
+    let differs = a.series.channel("fd_hat").unwrap() != c.series.channel("fd_hat").unwrap();
+    assert!(differs, "another seed gives other sensor noise");
+}
+
+#[test]
+fn in_process_wire_and_pty_links_give_the_same_run() {
+    let in_process = run_scenario(&short_hfmc_on(LinkKind::InProcess), 0).unwrap();
+    let wire = run_scenario(&short_hfmc_on(LinkKind::Wire), 0).unwrap();
+    let pty = run_scenario(&short_hfmc_on(LinkKind::Pty), 0).unwrap();
+    // Same frames in, same firmware, same arithmetic: the transports must not change a bit.
+    assert_same_series(&in_process, &wire);
+    assert_same_series(&wire, &pty);
+    assert!(matches!(pty.end, RunEnd::Completed));
+    assert_eq!(pty.timing.crc_errors, 0);
+}
+
+#[test]
+fn a_firmware_killed_mid_run_ends_the_run_link_lost_with_its_data() {
+    let firmware = FirmwareCommand::rust_firmware();
+    // `timeout -s KILL` starts the firmware (which announces its port) and kills it 0.5 s later.
+    let doomed = FirmwareCommand {
+        program: "timeout".into(),
+        args: vec![
+            "-s".into(),
+            "KILL".into(),
+            "0.5".into(),
+            firmware.program.to_string_lossy().into_owned(),
+        ],
+    };
+    let spec = paper_b(LinkKind::Pty);
+    let mut link = PtyLink::spawn(&doomed).expect("spawn firmware under timeout");
+    let r = lockstep::run(&spec, 1, &mut link).unwrap();
+    let RunEnd::LinkLost { at_s, message } = &r.end else {
+        panic!("expected link_lost, got {:?}", r.end)
+    };
+    assert!(!r.passed);
+    assert!(*at_s > 0.0 && *at_s < 60.0, "lost at {at_s}: {message}");
+    // The data so far is kept, up to the period before the loss.
+    let t = r.series.channel("t").unwrap();
+    let last = *t.last().expect("samples before the loss");
+    assert!(
+        at_s - last <= 3.0e-3 + 1e-9,
+        "last sample {last} s, lost at {at_s} s"
+    );
+}
+
+#[test]
+fn campaign_specs_reject_bad_values_naming_the_field() {
+    let base = presets::preset_json("paper-b").unwrap();
+    let cases = [
+        (
+            base.replace("\"duration_s\": 10.0", "\"duration_s\": -1"),
+            "scenarios[0].duration_s",
+        ),
+        (base.replace("\"h\": -0.4", "\"h\": 0.4"), "controller.h"),
+        (
+            base.replace(
+                "\"metric\": \"tilt_bound_held\", \"op\": \"==\", \"limit\": 0",
+                "\"metric\": \"tilt_held\", \"op\": \"==\", \"limit\": 0",
+            ),
+            "tilt_held",
+        ),
+        (
+            base.replace("\"seed\": 2", "\"seed\": 2, \"sede\": 3"),
+            "sede",
+        ),
+        (
+            base.replace(
+                "\"peak_n\": 50.0}]},\n      \"criteria\": [{\"metric\": \"tilt_bound_held\"",
+                "\"peak_n\": \"big\"}]},\n      \"criteria\": [{\"metric\": \"tilt_bound_held\"",
+            ),
+            "peak_n",
+        ),
+    ];
+    for (text, needle) in cases {
+        assert_ne!(text, base, "the test case must change the spec ({needle})");
+        let err = CampaignSpec::from_json(&text).unwrap_err().to_string();
+        assert!(err.contains(needle), "{needle}: {err}");
+    }
+    let mut link = "serial:".parse::<LinkKind>();
+    assert!(link.is_err());
+    link = "serial:/dev/ttyUSB0@446429".parse();
+    assert_eq!(
+        link.unwrap(),
+        LinkKind::Serial {
+            path: "/dev/ttyUSB0".into(),
+            baud: 446_429
+        }
+    );
+    assert!(
+        open_link(&LinkKind::Serial {
+            path: "/nonexistent/tty".into(),
+            baud: 9600
+        })
+        .is_err()
+    );
+}
