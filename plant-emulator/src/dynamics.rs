@@ -363,9 +363,10 @@ impl Plant {
         }
         let rhs_theta = -torque + c.mgl * s - drive.push.moment_nm * co;
         let e12 = c.mrl * co - c.n2jm;
-        let det = c.e11 * c.e22 - e12 * e12;
-        let phi_dd = (c.e22 * rhs_phi - e12 * rhs_theta) / det;
-        let theta_dd = (c.e11 * rhs_theta - e12 * rhs_phi) / det;
+        // Cramer's rule with one division (the mass matrix is positive definite: det > 0).
+        let inv_det = 1.0 / (c.e11 * c.e22 - e12 * e12);
+        let phi_dd = (c.e22 * rhs_phi - e12 * rhs_theta) * inv_det;
+        let theta_dd = (c.e11 * rhs_theta - e12 * rhs_phi) * inv_det;
         [x[1], phi_dd, x[3], theta_dd, di[0], di[1]]
     }
 
