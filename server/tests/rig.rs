@@ -184,3 +184,23 @@ fn campaign_specs_reject_bad_values_naming_the_field() {
         .is_err()
     );
 }
+
+#[test]
+fn a_serial_link_too_slow_for_the_rate_is_refused_with_the_figures() {
+    let mut spec = short_hfmc_on(LinkKind::Serial {
+        path: "/dev/null".into(),
+        baud: 115_200,
+    });
+    let err = run_scenario(&spec, 0).unwrap_err().to_string();
+    assert!(
+        err.contains("115200 baud cannot carry 1000 Hz") && err.contains("280000 bit/s"),
+        "{err}"
+    );
+    // 446429 baud (the F2808's nearest to 460800) fits 1 kHz: the refusal is then the device.
+    spec.link = LinkKind::Serial {
+        path: "/nonexistent/tty".into(),
+        baud: 446_429,
+    };
+    let err = run_scenario(&spec, 0).unwrap_err().to_string();
+    assert!(err.contains("/nonexistent/tty"), "{err}");
+}

@@ -28,9 +28,35 @@ pub fn open_link(kind: &LinkKind) -> Result<Box<dyn Link>, RigError> {
     })
 }
 
+/// Refuses a serial link whose baud rate cannot carry a sensor frame and an actuator frame per
+/// period (10 bits per octet, COBS and delimiter included), with the figures.
+pub fn check_link_budget(spec: &CampaignSpec) -> Result<(), RigError> {
+    let LinkKind::Serial { baud, .. } = &spec.link else {
+        return Ok(());
+    };
+    let budget = wiprig_protocol::control_loop_budget(*baud, spec.timing.rate_hz);
+    if budget.fits() {
+        return Ok(());
+    }
+    let need = budget.tightest();
+    Err(RigError::Spec(super::spec::SpecError {
+        field: "link".into(),
+        reason: format!(
+            "{} baud cannot carry {} Hz: {} octets per period need {} bit/s in the tightest direction, {:.0} % of the line (use >= {} baud or a lower rate)",
+            baud,
+            spec.timing.rate_hz,
+            need.bytes_per_cycle,
+            need.required_bps,
+            100.0 * need.utilisation(),
+            wiprig_protocol::min_baud(spec.timing.rate_hz, need.bytes_per_cycle),
+        ),
+    }))
+}
+
 /// Runs scenario `index` on a fresh link.
 pub fn run_scenario(spec: &CampaignSpec, index: usize) -> Result<RunResult, RigError> {
     spec.validate()?;
+    check_link_budget(spec)?;
     let mut link = open_link(&spec.link)?;
     match spec.timing.mode {
         TimingMode::Lockstep => lockstep::run(spec, index, link.as_mut()),
