@@ -3,6 +3,7 @@
 
 pub mod campaign;
 pub mod criteria;
+mod exchange;
 pub mod link;
 pub mod lockstep;
 pub mod metrics;
