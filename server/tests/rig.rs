@@ -204,3 +204,39 @@ fn a_serial_link_too_slow_for_the_rate_is_refused_with_the_figures() {
     let err = run_scenario(&spec, 0).unwrap_err().to_string();
     assert!(err.contains("/nonexistent/tty"), "{err}");
 }
+
+/// Timing thresholds belong in benchmarks (this machine is noisy): the test asserts that a
+/// real-time run completes, keeps the robot up and reports every timing figure.
+#[test]
+fn a_realtime_run_on_the_pty_link_completes_and_reports_its_timing() {
+    let mut spec = short_hfmc_on(LinkKind::Pty);
+    spec.timing.mode = wiprig_server::rig::spec::TimingMode::Realtime;
+    spec.scenarios[0].duration_s = 3.0;
+    let r = run_scenario(&spec, 0).unwrap();
+    assert!(matches!(r.end, RunEnd::Completed), "{:?}", r.end);
+    assert_eq!(r.series.len(), 3000);
+    assert!(
+        r.metrics.tilt_bound_held,
+        "max tilt {}",
+        r.metrics.max_tilt_rad
+    );
+    let t = &r.timing;
+    for (name, v) in [
+        ("period_jitter_p50_us", t.period_jitter_p50_us),
+        ("period_jitter_p99_us", t.period_jitter_p99_us),
+        ("period_jitter_max_us", t.period_jitter_max_us),
+        ("rtt_p50_us", t.rtt_p50_us),
+        ("rtt_p99_us", t.rtt_p99_us),
+    ] {
+        let v = v.unwrap_or_else(|| panic!("{name} missing"));
+        assert!(v.is_finite() && v >= 0.0, "{name} = {v}");
+    }
+    assert!(t.overruns.is_some());
+    assert!(!t.jitter_histogram.is_empty());
+    assert!(
+        r.realtime.is_some(),
+        "the run records the scheduling it got"
+    );
+    // Most frames are answered; a noisy host may lose a few at the very end.
+    assert!(t.frames_lost < 30, "{} frames lost", t.frames_lost);
+}

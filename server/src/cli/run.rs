@@ -147,6 +147,7 @@ fn results_json(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) ->
                 "timing": r.timing,
                 "firmware": r.firmware,
                 "faults": r.faults,
+                "realtime": r.realtime,
                 "seed": r.seed,
                 "link": r.link,
             }),

@@ -60,10 +60,7 @@ pub fn run_scenario(spec: &CampaignSpec, index: usize) -> Result<RunResult, RigE
     let mut link = open_link(&spec.link)?;
     match spec.timing.mode {
         TimingMode::Lockstep => lockstep::run(spec, index, link.as_mut()),
-        TimingMode::Realtime => Err(RigError::Spec(super::spec::SpecError {
-            field: "timing.mode".into(),
-            reason: "realtime runs are not available yet in this build".into(),
-        })),
+        TimingMode::Realtime => super::realtime::run(spec, index, link.as_mut()),
     }
 }
 

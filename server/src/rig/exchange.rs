@@ -78,8 +78,20 @@ pub struct RunResult {
     pub timing: TimingMetrics,
     pub firmware: FirmwareIdentity,
     pub faults: Vec<(f64, String)>,
+    /// What the real-time loop got from the OS (None for lockstep runs).
+    pub realtime: Option<RealtimeSetup>,
     #[serde(skip)]
     pub series: Series,
+}
+
+/// Scheduling the real-time loop asked for and what it got; stored with the run because the
+/// timing figures mean little without it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct RealtimeSetup {
+    pub sched_fifo: bool,
+    pub memory_locked: bool,
+    pub cpu: Option<usize>,
+    pub spin_window_us: u64,
 }
 
 /// A rig-side frame counter: the header seq of everything the rig sends.
@@ -321,6 +333,15 @@ impl<'a> Bench<'a> {
     }
 }
 
+/// What a loop hands over at the end, besides the recorded samples.
+pub(super) struct Outcome {
+    pub(super) end: RunEnd,
+    pub(super) timing: TimingMetrics,
+    pub(super) firmware: FirmwareIdentity,
+    pub(super) faults: Vec<(f64, String)>,
+    pub(super) realtime: Option<RealtimeSetup>,
+}
+
 /// Metrics (whole run and per criterion window) and the series, fed once per sample.
 pub(super) struct Recorder {
     whole: MetricsAccumulator,
@@ -376,11 +397,15 @@ impl Recorder {
         self,
         spec: &CampaignSpec,
         bench: &Bench<'_>,
-        end: RunEnd,
-        timing: TimingMetrics,
-        firmware: FirmwareIdentity,
-        faults: Vec<(f64, String)>,
+        outcome: Outcome,
     ) -> RunResult {
+        let Outcome {
+            end,
+            timing,
+            firmware,
+            faults,
+            realtime,
+        } = outcome;
         let metrics = self.whole.finish();
         let windows: Vec<_> = self
             .windowed
@@ -401,6 +426,7 @@ impl Recorder {
             timing,
             firmware,
             faults,
+            realtime,
             series: self.series,
         }
     }

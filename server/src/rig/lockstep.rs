@@ -2,9 +2,9 @@
 //! steps the plant by one period and records. Deterministic for a seed on the simulated links
 //! (the DUT runs on the rig's clock), so two runs give bit-identical series.
 
-pub use super::exchange::{FirmwareIdentity, RigError, RunEnd, RunResult};
+pub use super::exchange::{FirmwareIdentity, RealtimeSetup, RigError, RunEnd, RunResult};
 
-use super::exchange::{Bench, MAX_CALIBRATION_S, Recorder, Tx};
+use super::exchange::{Bench, MAX_CALIBRATION_S, Outcome, Recorder, Tx};
 use super::link::{Link, LinkError};
 use super::metrics::TimingMetrics;
 use super::spec::CampaignSpec;
@@ -80,7 +80,17 @@ pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<Run
         let _ = tx.send(Message::Command(Command::stop()));
     }
     timing.crc_errors = tx.link.decoder_stats().crc_errors;
-    Ok(rec.finish(spec, &bench, end, timing, firmware, faults))
+    Ok(rec.finish(
+        spec,
+        &bench,
+        Outcome {
+            end,
+            timing,
+            firmware,
+            faults,
+            realtime: None,
+        },
+    ))
 }
 
 /// Waits for the `ActuatorFrame` echoing `seq`. Others are counted (late or duplicate replies)

@@ -8,6 +8,7 @@ pub mod link;
 pub mod lockstep;
 pub mod metrics;
 pub mod presets;
+pub mod realtime;
 pub mod series;
 pub mod spec;
 pub mod timing;

@@ -282,10 +282,13 @@ impl CampaignSpec {
         if self.timing.reply_timeout_ms == 0 {
             return Err(bad("timing.reply_timeout_ms", "must be > 0"));
         }
-        if self.timing.mode == TimingMode::Realtime {
+        if self.timing.mode == TimingMode::Realtime && self.timing.rate_hz > 10_000 {
             return Err(bad(
-                "timing.mode",
-                "realtime runs are not available yet in this build (use lockstep)",
+                "timing.rate_hz",
+                format!(
+                    "realtime runs go up to 10000 Hz, got {}",
+                    self.timing.rate_hz
+                ),
             ));
         }
         self.controller.validate("controller")?;

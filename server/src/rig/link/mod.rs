@@ -111,8 +111,8 @@ impl std::fmt::Display for LinkKind {
     }
 }
 
-/// One transport to a DUT.
-pub trait Link {
+/// One transport to a DUT. `Send` so the real-time loop can own it on its own thread.
+pub trait Link: Send {
     /// Sends one rig -> DUT frame.
     fn send(&mut self, frame: &Frame) -> Result<(), LinkError>;
     /// The next DUT -> rig frame, waiting at most `timeout` (simulated links answer at once or

@@ -39,6 +39,9 @@ impl StreamLink {
     }
 
     fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError> {
+        if timeout.is_zero() {
+            return self.try_recv();
+        }
         let deadline = Instant::now() + timeout;
         let mut buf = [0u8; 256];
         loop {
@@ -56,14 +59,43 @@ impl StreamLink {
             match read {
                 Err(_elapsed) => return Ok(None),
                 Ok(Ok(0)) => return Err(LinkError::Lost("the DUT closed the port".into())),
-                Ok(Ok(n)) => {
-                    let pending = &mut self.pending;
-                    self.decoder.push(&buf[..n], |f| pending.push_back(f));
-                }
+                Ok(Ok(n)) => self.decode(&buf[..n]),
                 Ok(Err(e)) if e.kind() == std::io::ErrorKind::Interrupted => {}
                 Ok(Err(e)) => return Err(closed_or_io(e)),
             }
         }
+    }
+
+    fn decode(&mut self, bytes: &[u8]) {
+        let pending = &mut self.pending;
+        self.decoder.push(bytes, |f| pending.push_back(f));
+    }
+
+    /// Whatever has arrived, without waiting: one non-blocking `read(2)` per call until the
+    /// kernel has nothing more. The real-time loop drains replies this way every period; going
+    /// through the runtime instead would wait for its timer wheel, which ticks in milliseconds.
+    fn try_recv(&mut self) -> Result<Option<Frame>, LinkError> {
+        use std::os::fd::AsRawFd;
+        let mut buf = [0u8; 256];
+        while self.pending.is_empty() {
+            // SAFETY: reading into a stack buffer of the given length from a descriptor we own
+            // (opened O_NONBLOCK by serialport).
+            let n =
+                unsafe { libc::read(self.port.as_raw_fd(), buf.as_mut_ptr().cast(), buf.len()) };
+            match n {
+                0 => return Err(LinkError::Lost("the DUT closed the port".into())),
+                n if n > 0 => self.decode(&buf[..n as usize]),
+                _ => {
+                    let e = std::io::Error::last_os_error();
+                    match e.kind() {
+                        std::io::ErrorKind::WouldBlock => return Ok(None),
+                        std::io::ErrorKind::Interrupted => {}
+                        _ => return Err(closed_or_io(e)),
+                    }
+                }
+            }
+        }
+        Ok(self.pending.pop_front())
     }
 }
 

@@ -1,0 +1,324 @@
+//! The real-time loop: a fixed-rate loop on a dedicated OS thread with absolute deadlines. The
+//! DUT free-runs; each period the rig applies the newest command it holds (zero-order hold),
+//! steps the plant, and sends the next sensor frame, whatever the replies do. Replies are
+//! matched to the time their sensor frame left, giving round-trip times; late, duplicate and
+//! lost replies are counted (SPEC.md section 11).
+//!
+//! Timing: sleep until just before the deadline, then spin (the OS timer alone wakes up to a
+//! millisecond late on a loaded VM). Never the async runtime's timer. Where permitted the thread
+//! asks for SCHED_FIFO, locks its memory and pins itself to a core; the run records what it got.
+
+use super::exchange::{
+    Bench, MAX_CALIBRATION_S, Outcome, RealtimeSetup, Recorder, RigError, RunEnd, RunResult, Tx,
+};
+use super::link::Link;
+use super::metrics::TimingMetrics;
+use super::spec::CampaignSpec;
+use super::timing::LatencyHistogram;
+use std::time::{Duration, Instant};
+use wiprig_protocol::{ActuatorFrame, Command, Fault, Message, StatusFlags};
+
+/// How long before a deadline the loop stops sleeping and spins.
+const SPIN_WINDOW: Duration = Duration::from_micros(200);
+/// Send times kept for round-trip matching: replies older than this many frames are "late"
+/// without an RTT (at 10 kHz, 0.4 s).
+const SEND_RING: usize = 4096;
+/// Sleep slice between reply drains while waiting for a deadline.
+const DRAIN_SLICE: Duration = Duration::from_micros(50);
+
+/// Asks the OS for real-time treatment of the calling thread; records what was granted.
+fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
+    // SAFETY: plain syscalls on the calling thread with initialized arguments.
+    let sched_fifo = unsafe {
+        let param = libc::sched_param { sched_priority: 50 };
+        libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0
+    };
+    // SAFETY: as above; failure (no CAP_IPC_LOCK) leaves memory unlocked and is only reported.
+    let memory_locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 };
+    let pinned = cpu.filter(|&c| {
+        // SAFETY: cpu_set_t is plain data, zeroed then filled by the libc macros.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(c, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+        }
+    });
+    RealtimeSetup {
+        sched_fifo,
+        memory_locked,
+        cpu: pinned,
+        spin_window_us: SPIN_WINDOW.as_micros() as u64,
+    }
+}
+
+/// Gives up what [`claim_realtime`] took, so the thread that ran the loop is ordinary again.
+fn release_realtime(setup: &RealtimeSetup) {
+    // SAFETY: plain syscalls on the calling thread.
+    unsafe {
+        if setup.sched_fifo {
+            let param = libc::sched_param { sched_priority: 0 };
+            libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+        }
+        if setup.memory_locked {
+            libc::munlockall();
+        }
+    }
+}
+
+/// Sleeps in short slices until just before `deadline`, calling `between` after each slice (the
+/// loop drains replies there, so a reply's arrival time is known to ~a slice, not to a
+/// period), then spins to the deadline.
+fn wait_until<E>(deadline: Instant, mut between: impl FnMut() -> Result<(), E>) -> Result<(), E> {
+    loop {
+        let now = Instant::now();
+        if now + SPIN_WINDOW >= deadline {
+            break;
+        }
+        between()?;
+        let left = deadline.saturating_duration_since(Instant::now() + SPIN_WINDOW);
+        std::thread::sleep(left.min(DRAIN_SLICE));
+    }
+    while Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+    Ok(())
+}
+
+/// Runs scenario `index` in real time on a dedicated thread.
+pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<RunResult, RigError> {
+    // The last core: on a 2-core machine the first one keeps the OS, the firmware and the HTTP
+    // side.
+    let cpu = std::thread::available_parallelism()
+        .ok()
+        .map(|n| n.get() - 1)
+        .filter(|&c| c > 0);
+    std::thread::scope(|scope| {
+        std::thread::Builder::new()
+            .name("wiprig-rt".into())
+            .spawn_scoped(scope, move || {
+                let setup = claim_realtime(cpu);
+                let result = run_loop(spec, index, link, setup);
+                release_realtime(&setup);
+                result
+            })
+            .map_err(|e| RigError::Link(super::link::LinkError::Io(e)))?
+            .join()
+            .unwrap_or_else(|_| {
+                Err(RigError::Link(super::link::LinkError::Lost(
+                    "the real-time thread panicked".into(),
+                )))
+            })
+    })
+}
+
+/// Rig-side bookkeeping of replies in free-running mode.
+struct Replies {
+    sent_at: Vec<(u32, Instant)>,
+    latest_sent: Option<u32>,
+    held_seq: Option<u32>,
+    answered: u64,
+    rtt: LatencyHistogram,
+}
+
+impl Replies {
+    fn new() -> Self {
+        let never = (u32::MAX, Instant::now());
+        Self {
+            sent_at: vec![never; SEND_RING],
+            latest_sent: None,
+            held_seq: None,
+            answered: 0,
+            rtt: LatencyHistogram::new(),
+        }
+    }
+
+    fn sent(&mut self, seq: u32, at: Instant) {
+        self.sent_at[seq as usize % SEND_RING] = (seq, at);
+        self.latest_sent = Some(seq);
+    }
+
+    /// Books a reply; returns it when it is newer than the command held.
+    fn received(
+        &mut self,
+        seq: u32,
+        a: ActuatorFrame,
+        now: Instant,
+        timing: &mut TimingMetrics,
+    ) -> Option<ActuatorFrame> {
+        let (sent_seq, at) = self.sent_at[seq as usize % SEND_RING];
+        if sent_seq == seq {
+            self.rtt.record(now.duration_since(at).as_secs_f64() * 1e6);
+            // Matched once: a second reply to the same frame is a duplicate.
+            self.sent_at[seq as usize % SEND_RING].0 = u32::MAX;
+            self.answered += 1;
+        }
+        if self.latest_sent.is_some_and(|l| seq < l) {
+            timing.late_replies += 1;
+        }
+        // A late reply is still applied if it is newer than the command held (SPEC 11).
+        if self.held_seq.is_none_or(|h| seq > h) && sent_seq == seq {
+            self.held_seq = Some(seq);
+            return Some(a);
+        }
+        None
+    }
+}
+
+fn run_loop(
+    spec: &CampaignSpec,
+    index: usize,
+    link: &mut dyn Link,
+    setup: RealtimeSetup,
+) -> Result<RunResult, RigError> {
+    let mut bench = Bench::new(spec, index)?;
+    let mut rec = Recorder::new(&bench);
+    let mut tx = Tx { link, seq: 0 };
+    let firmware = bench.start_dut(spec, &mut tx)?;
+    let period = Duration::from_secs_f64(bench.dt);
+    let mut timing = TimingMetrics::default();
+    let mut jitter = LatencyHistogram::new();
+    let mut replies = Replies::new();
+    let mut faults = Vec::new();
+    let mut held = ActuatorFrame::default();
+    let mut started = false;
+    let mut overruns = 0u64;
+    let mut sent = 0u64;
+    let mut end = RunEnd::Completed;
+    let mut k = 0usize;
+    let epoch = Instant::now() + period;
+    let give_up = epoch + Duration::from_secs_f64(MAX_CALIBRATION_S + 1.0);
+    let mut tick: u32 = 0;
+    while k < bench.steps {
+        let deadline = epoch + period * tick;
+        let t = k as f64 * bench.dt;
+        let waited = wait_until(deadline, || {
+            drain(
+                tx.link,
+                &mut replies,
+                &mut timing,
+                &mut faults,
+                t,
+                &mut held,
+            )
+        });
+        if let Err(e) = waited {
+            end = RunEnd::LinkLost {
+                at_s: t,
+                message: e.to_string(),
+            };
+            break;
+        }
+        let now = Instant::now();
+        jitter.record(now.duration_since(deadline).as_secs_f64() * 1e6);
+        // Woken after the next deadline: this period's work started a whole period late.
+        if now >= deadline + period {
+            overruns += 1;
+        }
+        tick += 1;
+        tx.link
+            .set_time_us(now.duration_since(epoch).as_micros() as u64);
+        let drained = drain(
+            tx.link,
+            &mut replies,
+            &mut timing,
+            &mut faults,
+            t,
+            &mut held,
+        );
+        if let Err(e) = drained {
+            end = RunEnd::LinkLost {
+                at_s: t,
+                message: e.to_string(),
+            };
+            break;
+        }
+        if !started {
+            // The robot stays on the stand until the DUT runs and has calibrated.
+            started = held.status.contains(StatusFlags::RUNNING)
+                && !held.status.contains(StatusFlags::BIAS_CALIBRATING);
+            if !started && now > give_up {
+                return Err(RigError::NotStarted);
+            }
+        }
+        if started {
+            bench.advance(t, &held, &mut rec)?;
+            k += 1;
+        }
+        let frame = bench.sensor_frame(now.duration_since(epoch).as_micros() as u64);
+        match tx.send(Message::SensorFrame(frame)) {
+            Ok(seq) => {
+                replies.sent(seq, Instant::now());
+                sent += 1;
+            }
+            Err(e) => {
+                end = RunEnd::LinkLost {
+                    at_s: t,
+                    message: e.to_string(),
+                };
+                break;
+            }
+        }
+    }
+    if matches!(end, RunEnd::Completed) {
+        // Collect the replies still in flight before counting losses.
+        let until = Instant::now()
+            + Duration::from_millis(u64::from(spec.timing.reply_timeout_ms).min(200));
+        while Instant::now() < until {
+            let t = bench.steps as f64 * bench.dt;
+            if drain(
+                tx.link,
+                &mut replies,
+                &mut timing,
+                &mut faults,
+                t,
+                &mut held,
+            )
+            .is_err()
+            {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        let _ = tx.send(Message::Command(Command::stop()));
+    }
+    timing.frames_lost = sent.saturating_sub(replies.answered);
+    timing.crc_errors = tx.link.decoder_stats().crc_errors;
+    timing.set_jitter(&jitter, overruns);
+    timing.set_rtt(&replies.rtt);
+    Ok(rec.finish(
+        spec,
+        &bench,
+        Outcome {
+            end,
+            timing,
+            firmware,
+            faults,
+            realtime: Some(setup),
+        },
+    ))
+}
+
+/// Takes every reply that has arrived, without waiting.
+fn drain(
+    link: &mut dyn Link,
+    replies: &mut Replies,
+    timing: &mut TimingMetrics,
+    faults: &mut Vec<(f64, String)>,
+    t: f64,
+    held: &mut ActuatorFrame,
+) -> Result<(), super::link::LinkError> {
+    while let Some(frame) = link.recv(Duration::ZERO)? {
+        match frame.message {
+            Message::ActuatorFrame(a) => {
+                if let Some(newer) = replies.received(frame.seq, a, Instant::now(), timing) {
+                    *held = newer;
+                }
+            }
+            Message::Fault(Fault { code, detail }) => {
+                faults.push((t, format!("{code:?} (detail {detail})")))
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
