@@ -2,6 +2,7 @@
 //! script) and its recorder (metrics, windows, series), and the result types.
 
 use super::criteria::{self, Verdict};
+use super::faults::FaultInjector;
 use super::link::{Link, LinkError};
 use super::metrics::{
     MetricsAccumulator, MetricsConfig, RunMetrics, Sample, StepWindow, TimingMetrics, torque_nm,
@@ -199,6 +200,7 @@ pub(super) struct Bench<'a> {
     pub(super) steps: usize,
     pub(super) state: PlantState,
     pub(super) kin: Kinematics,
+    pub(super) faults: FaultInjector,
 }
 
 impl<'a> Bench<'a> {
@@ -250,6 +252,7 @@ impl<'a> Bench<'a> {
                 theta_dot,
                 ..Kinematics::default()
             },
+            faults: FaultInjector::new(&scenario.faults, spec.seed),
         })
     }
 
@@ -278,17 +281,28 @@ impl<'a> Bench<'a> {
         Ok(firmware)
     }
 
-    /// The sensor frame for the current plant state.
-    pub(super) fn sensor_frame(&mut self, rig_time_us: u64) -> SensorFrame {
+    /// The sensor frame for the current plant state at run time `t`, sensor faults applied.
+    pub(super) fn sensor_frame(&mut self, t: f64, rig_time_us: u64) -> SensorFrame {
         let raw = self.sensors.sample(&self.kin, &self.ctx);
-        SensorFrame {
+        let mut frame = SensorFrame {
             encoder_left: raw.enc_left,
             encoder_right: raw.enc_right,
             gyro: raw.gyro,
             accel_x: raw.acc_x,
             accel_z: raw.acc_z,
             rig_tick_us: rig_time_us as u32,
+        };
+        self.faults.sensors(t, &mut frame);
+        frame
+    }
+
+    /// Link faults for run time `t`: sets the line noise and says whether to drop this frame.
+    pub(super) fn link_faults(&mut self, t: f64, link: &mut dyn Link) -> bool {
+        if self.faults.is_empty() {
+            return false;
         }
+        link.set_corruption(self.faults.link(t).0);
+        self.faults.drop_frame(t)
     }
 
     /// Applies `held` over one period starting at run time `t`, records the sample.
@@ -299,10 +313,8 @@ impl<'a> Bench<'a> {
         rec: &mut Recorder,
     ) -> Result<(), RigError> {
         let push = self.script.push_at(t, self.params.d);
-        let volts = [
-            f64::from(held.motor_left_mv) / 1e3,
-            f64::from(held.motor_right_mv) / 1e3,
-        ];
+        let volts = [held.motor_left_mv, held.motor_right_mv]
+            .map(|mv| self.faults.actuator(t, f64::from(mv) / 1e3));
         let (kin, theta_now) = (self.kin, self.state.theta);
         let input = Input {
             voltage_v: volts,

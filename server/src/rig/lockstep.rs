@@ -31,11 +31,19 @@ pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<Run
         let t = k as f64 * bench.dt;
         let rig_time_us = (sent as f64 * period_us).round() as u64;
         tx.link.set_time_us(rig_time_us);
-        let frame = bench.sensor_frame(rig_time_us);
-        let reply = tx.send(Message::SensorFrame(frame)).and_then(|seq| {
+        let frame = bench.sensor_frame(t, rig_time_us);
+        let dropped = bench.link_faults(t, tx.link);
+        let reply = if dropped {
+            // The frame never reaches the DUT; its seq is used up, as a lost frame's would be.
+            tx.seq = tx.seq.wrapping_add(1);
             sent += 1;
-            await_reply(tx.link, seq, reply_timeout, &mut timing, &mut faults, t)
-        });
+            Ok(None)
+        } else {
+            tx.send(Message::SensorFrame(frame)).and_then(|seq| {
+                sent += 1;
+                await_reply(tx.link, seq, reply_timeout, &mut timing, &mut faults, t)
+            })
+        };
         let reply = match reply {
             Ok(r) => r,
             Err(e) => {

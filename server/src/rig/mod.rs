@@ -4,6 +4,7 @@
 pub mod campaign;
 pub mod criteria;
 mod exchange;
+pub mod faults;
 pub mod link;
 pub mod lockstep;
 pub mod metrics;

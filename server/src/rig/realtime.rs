@@ -244,7 +244,13 @@ fn run_loop(
             bench.advance(t, &held, &mut rec)?;
             k += 1;
         }
-        let frame = bench.sensor_frame(now.duration_since(epoch).as_micros() as u64);
+        let frame = bench.sensor_frame(t, now.duration_since(epoch).as_micros() as u64);
+        if bench.link_faults(t, tx.link) {
+            // Dropped on the way: it will count as lost.
+            tx.seq = tx.seq.wrapping_add(1);
+            sent += 1;
+            continue;
+        }
         match tx.send(Message::SensorFrame(frame)) {
             Ok(seq) => {
                 replies.sent(seq, Instant::now());

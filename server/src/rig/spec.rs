@@ -4,6 +4,7 @@
 //! else.
 
 use super::criteria::Criterion;
+use super::faults::FaultSpec;
 use super::link::LinkKind;
 use serde::{Deserialize, Serialize};
 use wiprig_firmware::controller::ObserverChoice;
@@ -206,6 +207,9 @@ pub struct ScenarioSpec {
     pub tilt_limit_deg: f64,
     #[serde(default)]
     pub criteria: Vec<Criterion>,
+    /// Faults injected over time windows of the run.
+    #[serde(default)]
+    pub faults: Vec<FaultSpec>,
 }
 
 /// Parses a disturbance script with the plant crate's own parser, which names the segment and
@@ -320,6 +324,10 @@ impl CampaignSpec {
                 ));
             }
             s.controller.validate(&format!("{path}.controller"))?;
+            for (j, f) in s.faults.iter().enumerate() {
+                f.validate(&self.link)
+                    .map_err(|reason| bad(format!("{path}.faults[{j}]"), reason))?;
+            }
             s.disturbance
                 .build()
                 .map_err(|e| bad(format!("{path}.disturbance"), e.to_string()))?;

@@ -7,10 +7,12 @@
 //! comparable.
 
 mod in_process;
+mod noise;
 mod pty;
 mod wire;
 
 pub use in_process::InProcessLink;
+pub(crate) use noise::LineNoise;
 pub use pty::{FirmwareCommand, PtyLink, SerialLink};
 pub use wire::WireLink;
 
@@ -120,6 +122,9 @@ pub trait Link: Send {
     fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError>;
     /// The rig's simulated time, for DUTs that run on it (in-process links); others ignore it.
     fn set_time_us(&mut self, _now_us: u64) {}
+    /// Octets the rig sends and receives get a random bit flipped with probability `p` from now
+    /// on (0 stops it). Links that carry no octets ignore it; validation refuses the fault there.
+    fn set_corruption(&mut self, _p: f64) {}
     /// Counters of the rig-side decoder (CRC errors and the like); zero where nothing is decoded.
     fn decoder_stats(&self) -> DecoderStats {
         DecoderStats::default()

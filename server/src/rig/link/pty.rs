@@ -6,7 +6,7 @@
 //! The rig's loops are synchronous (the real-time one on its own OS thread), so each link owns a
 //! small current-thread tokio runtime and blocks on it per operation.
 
-use super::{Link, LinkError};
+use super::{LineNoise, Link, LinkError};
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -25,6 +25,7 @@ struct StreamLink {
     port: SerialStream,
     decoder: Decoder,
     pending: VecDeque<Frame>,
+    noise: LineNoise,
 }
 
 impl StreamLink {
@@ -59,14 +60,15 @@ impl StreamLink {
             match read {
                 Err(_elapsed) => return Ok(None),
                 Ok(Ok(0)) => return Err(LinkError::Lost("the DUT closed the port".into())),
-                Ok(Ok(n)) => self.decode(&buf[..n]),
+                Ok(Ok(n)) => self.decode(&mut buf[..n]),
                 Ok(Err(e)) if e.kind() == std::io::ErrorKind::Interrupted => {}
                 Ok(Err(e)) => return Err(closed_or_io(e)),
             }
         }
     }
 
-    fn decode(&mut self, bytes: &[u8]) {
+    fn decode(&mut self, bytes: &mut [u8]) {
+        self.noise.apply(bytes);
         let pending = &mut self.pending;
         self.decoder.push(bytes, |f| pending.push_back(f));
     }
@@ -84,7 +86,7 @@ impl StreamLink {
                 unsafe { libc::read(self.port.as_raw_fd(), buf.as_mut_ptr().cast(), buf.len()) };
             match n {
                 0 => return Err(LinkError::Lost("the DUT closed the port".into())),
-                n if n > 0 => self.decode(&buf[..n as usize]),
+                n if n > 0 => self.decode(&mut buf[..n as usize]),
                 _ => {
                     let e = std::io::Error::last_os_error();
                     match e.kind() {
@@ -131,6 +133,7 @@ impl SerialLink {
             port,
             decoder: Decoder::new(),
             pending: VecDeque::new(),
+            noise: LineNoise::default(),
         }))
     }
 }
@@ -141,6 +144,9 @@ impl Link for SerialLink {
     }
     fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError> {
         self.0.recv(timeout)
+    }
+    fn set_corruption(&mut self, p: f64) {
+        self.0.noise.p = p;
     }
     fn decoder_stats(&self) -> DecoderStats {
         *self.0.decoder.stats()
@@ -257,6 +263,7 @@ impl PtyLink {
                 port: master,
                 decoder: Decoder::new(),
                 pending: VecDeque::new(),
+                noise: LineNoise::default(),
             },
             child,
         })
@@ -269,6 +276,9 @@ impl Link for PtyLink {
     }
     fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError> {
         self.stream.recv(timeout)
+    }
+    fn set_corruption(&mut self, p: f64) {
+        self.stream.noise.p = p;
     }
     fn decoder_stats(&self) -> DecoderStats {
         *self.stream.decoder.stats()

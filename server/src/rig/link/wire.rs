@@ -2,7 +2,7 @@
 //! by the DUT's own streaming decoder, replies encoded and decoded by the rig's. The CI default:
 //! it exercises the contract at in-process speed and stays deterministic.
 
-use super::{Link, LinkError};
+use super::{LineNoise, Link, LinkError};
 use std::collections::VecDeque;
 use std::time::Duration;
 use wiprig_firmware::reference::DesignedGains;
@@ -15,6 +15,7 @@ pub struct WireLink {
     rig_decoder: Decoder,
     replies: VecDeque<Frame>,
     now_us: u64,
+    noise: LineNoise,
 }
 
 impl WireLink {
@@ -25,13 +26,20 @@ impl WireLink {
             rig_decoder: Decoder::new(),
             replies: VecDeque::with_capacity(8),
             now_us: 0,
+            noise: LineNoise::default(),
         }
     }
 
     /// Encodes the DUT's reply and feeds it through the rig's decoder.
-    fn deliver(rig_decoder: &mut Decoder, replies: &mut VecDeque<Frame>, reply: Frame) {
+    fn deliver(
+        rig_decoder: &mut Decoder,
+        replies: &mut VecDeque<Frame>,
+        noise: &mut LineNoise,
+        reply: Frame,
+    ) {
         let mut wire = [0u8; MAX_FRAME_LEN];
         if let Ok(n) = encode_frame(&reply, &mut wire) {
+            noise.apply(&mut wire[..n]);
             rig_decoder.push(&wire[..n], |f| replies.push_back(f));
         }
     }
@@ -42,15 +50,17 @@ impl Link for WireLink {
         let mut wire = [0u8; MAX_FRAME_LEN];
         let n = encode_frame(frame, &mut wire)
             .map_err(|e| LinkError::Lost(format!("cannot encode a rig frame: {e}")))?;
-        let (session, now, rig, replies) = (
+        self.noise.apply(&mut wire[..n]);
+        let (session, now, rig, replies, noise) = (
             &mut self.session,
             self.now_us,
             &mut self.rig_decoder,
             &mut self.replies,
+            &mut self.noise,
         );
         self.dut_decoder.push(&wire[..n], |decoded| {
             session.on_frame(&decoded, now, &mut |reply| {
-                Self::deliver(rig, replies, reply)
+                Self::deliver(rig, replies, noise, reply)
             });
         });
         Ok(())
@@ -58,15 +68,20 @@ impl Link for WireLink {
 
     fn recv(&mut self, _timeout: Duration) -> Result<Option<Frame>, LinkError> {
         if self.replies.is_empty() {
-            let (rig, replies) = (&mut self.rig_decoder, &mut self.replies);
-            self.session
-                .poll(self.now_us, &mut |reply| Self::deliver(rig, replies, reply));
+            let (rig, replies, noise) = (&mut self.rig_decoder, &mut self.replies, &mut self.noise);
+            self.session.poll(self.now_us, &mut |reply| {
+                Self::deliver(rig, replies, noise, reply)
+            });
         }
         Ok(self.replies.pop_front())
     }
 
     fn set_time_us(&mut self, now_us: u64) {
         self.now_us = now_us;
+    }
+
+    fn set_corruption(&mut self, p: f64) {
+        self.noise.p = p;
     }
 
     fn decoder_stats(&self) -> DecoderStats {
