@@ -1,9 +1,9 @@
 //! `wiprig run <campaign.json | preset>`: runs a campaign on the rig and judges it.
 //! Exit 0 when every criterion of every run passed, 1 when one failed, 2 on an error.
 
-use crate::rig::campaign;
+use crate::rig::campaign::{self, PlannedResult};
 use crate::rig::link::LinkKind;
-use crate::rig::lockstep::{RigError, RunEnd, RunResult};
+use crate::rig::lockstep::RunEnd;
 use crate::rig::presets;
 use crate::rig::spec::{CampaignSpec, TimingMode};
 use anyhow::Context;
@@ -34,6 +34,9 @@ pub struct RunArgs {
     /// Write JUnit XML (one testcase per run and per criterion).
     #[arg(long, value_name = "FILE")]
     junit: Option<PathBuf>,
+    /// Lockstep runs at once (default: one per core; real-time and serial runs go one by one).
+    #[arg(long)]
+    workers: Option<usize>,
     /// Write each run's full-rate series as CSV into this folder.
     #[arg(long, value_name = "DIR")]
     csv_dir: Option<PathBuf>,
@@ -83,27 +86,21 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
 pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     let spec = load(args)?;
     let progress = std::io::stderr().is_terminal();
-    let total = spec.scenarios.len();
-    let results = campaign::run_campaign(&spec, |i, r| {
+    let workers = args.workers.unwrap_or_else(|| campaign::max_workers(&spec));
+    let results = campaign::run_campaign(&spec, workers, |done, total, (plan, r)| {
         let status = match r {
             Ok(r) if r.passed => "pass",
             Ok(_) => "FAIL",
             Err(_) => "ERROR",
         };
         if progress {
-            eprintln!(
-                "[{}/{}] {} ... {}",
-                i + 1,
-                total,
-                spec.scenarios[i].name,
-                status
-            );
+            eprintln!("[{done}/{total}] {} ... {status}", plan.label);
         }
     });
-    eprint!("{}", summary_table(&spec, &results));
+    eprint!("{}", summary_table(&results));
     if let Some(dir) = &args.csv_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        for r in results.iter().flatten() {
+        for r in results.iter().filter_map(|(_, r)| r.as_ref().ok()) {
             let path = dir.join(format!("{}-{}.csv", spec.name, r.scenario));
             std::fs::write(&path, r.series.to_csv())
                 .with_context(|| format!("cannot write {}", path.display()))?;
@@ -122,24 +119,29 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         std::fs::write(path, junit_xml(&spec, &results))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    if let Some(Err(e)) = results.iter().find(|r| r.is_err()) {
-        anyhow::bail!("a run could not be carried out: {e}");
+    if let Some((plan, Err(e))) = results.iter().find(|(_, r)| r.is_err()) {
+        anyhow::bail!("run {} could not be carried out: {e}", plan.label);
     }
-    Ok(if results.iter().flatten().all(|r| r.passed) {
-        Outcome::AllPassed
-    } else {
-        Outcome::SomeFailed
-    })
+    Ok(
+        if results
+            .iter()
+            .all(|(_, r)| r.as_ref().is_ok_and(|r| r.passed))
+        {
+            Outcome::AllPassed
+        } else {
+            Outcome::SomeFailed
+        },
+    )
 }
 
-fn results_json(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) -> serde_json::Value {
+fn results_json(spec: &CampaignSpec, results: &[PlannedResult]) -> serde_json::Value {
     let runs: Vec<_> = results
         .iter()
-        .zip(&spec.scenarios)
-        .map(|(r, s)| match r {
+        .map(|(plan, r)| match r {
             Ok(r) => json!({
                 "name": format!("{}/{}", spec.name, r.scenario),
                 "scenario": r.scenario,
+                "sweep": plan.values,
                 "verdict": if r.passed { "pass" } else { "fail" },
                 "end": r.end,
                 "metrics": r.metrics,
@@ -151,18 +153,18 @@ fn results_json(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) ->
                 "seed": r.seed,
                 "link": r.link,
             }),
-            Err(e) => json!({"name": format!("{}/{}", spec.name, s.name), "scenario": s.name, "verdict": "error", "error": e.to_string()}),
+            Err(e) => json!({"name": format!("{}/{}", spec.name, plan.label), "scenario": plan.label, "sweep": plan.values, "verdict": "error", "error": e.to_string()}),
         })
         .collect();
     json!({"campaign": spec, "runs": runs})
 }
 
-fn summary_table(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) -> String {
+fn summary_table(results: &[PlannedResult]) -> String {
     let mut out = format!(
         "{:<24} {:>7} {:>10} {:>12} {:>12}  criteria\n",
         "scenario", "verdict", "max tilt", "final phi", "F_d rms err"
     );
-    for (r, s) in results.iter().zip(&spec.scenarios) {
+    for (plan, r) in results {
         match r {
             Ok(r) => {
                 let failed: Vec<_> = r
@@ -193,7 +195,7 @@ fn summary_table(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) -
                     end
                 ));
             }
-            Err(e) => out.push_str(&format!("{:<24} {:>7}  {e}\n", s.name, "ERROR")),
+            Err(e) => out.push_str(&format!("{:<24} {:>7}  {e}\n", plan.label, "ERROR")),
         }
     }
     out
@@ -207,11 +209,11 @@ fn xml_escape(s: &str) -> String {
 }
 
 /// JUnit XML: a testsuite per campaign, a testcase per run and one per criterion.
-fn junit_xml(spec: &CampaignSpec, results: &[Result<RunResult, RigError>]) -> String {
+fn junit_xml(spec: &CampaignSpec, results: &[PlannedResult]) -> String {
     let mut cases = String::new();
     let (mut tests, mut failures, mut errors) = (0, 0, 0);
-    for (r, s) in results.iter().zip(&spec.scenarios) {
-        let class = xml_escape(&format!("{}.{}", spec.name, s.name));
+    for (plan, r) in results {
+        let class = xml_escape(&format!("{}.{}", spec.name, plan.label));
         tests += 1;
         match r {
             Ok(r) => {

@@ -4,6 +4,7 @@
 use super::link::{FirmwareCommand, InProcessLink, Link, LinkKind, PtyLink, SerialLink, WireLink};
 use super::lockstep::{self, RigError, RunResult};
 use super::spec::{CampaignSpec, TimingMode};
+use super::sweep::{self, RunPlan};
 use wiprig_firmware::reference::{self, BuildOptions};
 use wiprig_plant_emulator::Params;
 
@@ -64,16 +65,56 @@ pub fn run_scenario(spec: &CampaignSpec, index: usize) -> Result<RunResult, RigE
     }
 }
 
-/// Runs every scenario, reporting each result as it completes.
+/// How many runs may go at once: lockstep runs are independent (each its own DUT), so they
+/// spread over the cores; real-time runs share one clock and serial runs one port: one at a time.
+pub fn max_workers(spec: &CampaignSpec) -> usize {
+    let exclusive =
+        spec.timing.mode == TimingMode::Realtime || matches!(spec.link, LinkKind::Serial { .. });
+    if exclusive {
+        1
+    } else {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    }
+}
+
+/// One run of a campaign and its outcome.
+pub type PlannedResult = (RunPlan, Result<RunResult, RigError>);
+
+/// Runs every scenario at every sweep point on up to `workers` threads, reporting each result as
+/// it completes; the returned results are in plan order whatever the completion order.
 pub fn run_campaign(
     spec: &CampaignSpec,
-    mut on_result: impl FnMut(usize, &Result<RunResult, RigError>),
-) -> Vec<Result<RunResult, RigError>> {
-    (0..spec.scenarios.len())
-        .map(|i| {
-            let r = run_scenario(spec, i);
-            on_result(i, &r);
-            r
-        })
-        .collect()
+    workers: usize,
+    mut on_result: impl FnMut(usize, usize, &PlannedResult),
+) -> Vec<PlannedResult> {
+    let plans = sweep::plan(spec);
+    let total = plans.len();
+    let run_one = |plan: &RunPlan| -> Result<RunResult, RigError> {
+        let single = sweep::apply(spec, plan)?;
+        run_scenario(&single, 0)
+    };
+    let workers = workers.clamp(1, max_workers(spec)).min(total.max(1));
+    let mut slots: Vec<Option<PlannedResult>> = (0..total).map(|_| None).collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::channel();
+        for _ in 0..workers {
+            let (tx, next, plans, run_one) = (tx.clone(), &next, &plans, &run_one);
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(plan) = plans.get(i) else { break };
+                    if tx.send((i, (plan.clone(), run_one(plan)))).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        for (done, (i, result)) in rx.into_iter().enumerate() {
+            on_result(done + 1, total, &result);
+            slots[i] = Some(result);
+        }
+    });
+    slots.into_iter().flatten().collect()
 }

@@ -12,7 +12,7 @@ use super::spec::{CampaignSpec, ScenarioSpec};
 use serde::Serialize;
 use std::time::Duration;
 use wiprig_plant_emulator::{
-    DisturbanceScript, Input, Kinematics, Plant, PlantState, SensorContext, Sensors,
+    DisturbanceScript, Input, Kinematics, Plant, PlantState, Push, SensorContext, Sensors,
 };
 use wiprig_protocol::{
     ActuatorFrame, Command, Frame, Hello, HelloStatus, Message, PROTOCOL_VERSION, SensorFrame,
@@ -312,7 +312,12 @@ impl<'a> Bench<'a> {
         held: &ActuatorFrame,
         rec: &mut Recorder,
     ) -> Result<(), RigError> {
-        let push = self.script.push_at(t, self.params.d);
+        let raw = self.script.push_at(t, self.params.d);
+        let scale = self.scenario.push_scale;
+        let push = Push {
+            force_n: raw.force_n * scale,
+            moment_nm: raw.moment_nm * scale,
+        };
         let volts = [held.motor_left_mv, held.motor_right_mv]
             .map(|mv| self.faults.actuator(t, f64::from(mv) / 1e3));
         let (kin, theta_now) = (self.kin, self.state.theta);

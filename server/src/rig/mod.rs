@@ -12,4 +12,5 @@ pub mod presets;
 pub mod realtime;
 pub mod series;
 pub mod spec;
+pub mod sweep;
 pub mod timing;

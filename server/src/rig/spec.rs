@@ -6,6 +6,7 @@
 use super::criteria::Criterion;
 use super::faults::FaultSpec;
 use super::link::LinkKind;
+use super::sweep::SweepSpec;
 use serde::{Deserialize, Serialize};
 use wiprig_firmware::controller::ObserverChoice;
 use wiprig_plant_emulator::{Params, PlantConfig, ScriptSpec, SensorConfig};
@@ -210,6 +211,13 @@ pub struct ScenarioSpec {
     /// Faults injected over time windows of the run.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    /// Multiplies every disturbance force (a sweep's `push_scale`).
+    #[serde(default = "one")]
+    pub push_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// Parses a disturbance script with the plant crate's own parser, which names the segment and
@@ -244,6 +252,9 @@ pub struct CampaignSpec {
     #[serde(default)]
     pub controller: ControllerSpec,
     pub scenarios: Vec<ScenarioSpec>,
+    /// Repeat the scenarios over a parameter grid and/or Monte Carlo draws.
+    #[serde(default)]
+    pub sweep: SweepSpec,
 }
 
 fn default_link() -> LinkKind {
@@ -296,6 +307,7 @@ impl CampaignSpec {
             ));
         }
         self.controller.validate("controller")?;
+        self.sweep.validate()?;
         if self.scenarios.is_empty() {
             return Err(bad("scenarios", "at least one scenario is needed"));
         }
@@ -324,6 +336,12 @@ impl CampaignSpec {
                 ));
             }
             s.controller.validate(&format!("{path}.controller"))?;
+            if !(s.push_scale.is_finite() && (0.0..=100.0).contains(&s.push_scale)) {
+                return Err(bad(
+                    format!("{path}.push_scale"),
+                    format!("must be in [0, 100], got {}", s.push_scale),
+                ));
+            }
             for (j, f) in s.faults.iter().enumerate() {
                 f.validate(&self.link)
                     .map_err(|reason| bad(format!("{path}.faults[{j}]"), reason))?;
