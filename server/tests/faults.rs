@@ -195,3 +195,60 @@ fn faults_that_cannot_apply_or_make_no_sense_are_refused_naming_the_fault() {
     assert!(CampaignSpec::from_json(&text("wire", r#"{"from_s": 0, "to_s": 1, "fault": {"type": "link", "corrupt_byte_probability": 0.01}}"#)).is_ok());
     let _ = LinkKind::Wire;
 }
+
+#[test]
+fn a_reply_delay_holds_the_previous_command_and_a_long_one_destabilises() {
+    let clean = run("in-process", "[]");
+    let one = run(
+        "in-process",
+        r#"[{"from_s": 1.0, "to_s": 4.0, "fault": {"type": "link", "delay_periods": 1}}]"#,
+    );
+    let (vc, vd) = (
+        clean.series.channel("voltage").unwrap(),
+        one.series.channel("voltage").unwrap(),
+    );
+    let k0 = 1000; // t = 1.0 s: the first delayed sample applies the command of the sample before
+    assert_eq!(vc[..k0], vd[..k0]);
+    assert_eq!(vd[k0], vd[k0 - 1]);
+    assert!(!one.metrics.fell, "one period of latency is harmless");
+    let lean = r#"[{"type": "step", "start_s": 1.0, "force_n": 10.0}]"#;
+    let long = r#"[{"from_s": 0.5, "to_s": 4.0, "fault": {"type": "link", "delay_periods": 120, "jitter_periods": 10}}]"#;
+    let slow = run_scenario(&campaign("in-process", long, lean), 0).unwrap();
+    assert!(
+        !slow.metrics.tilt_bound_held,
+        "0.12 s of latency breaks the loop: max {} deg",
+        slow.metrics.max_tilt_deg
+    );
+}
+
+#[test]
+fn power_loss_silences_the_link_and_removes_the_torque() {
+    let lean = r#"[{"type": "step", "start_s": 0.5, "force_n": 10.0}]"#;
+    let clean = run_scenario(&campaign("wire", "[]", lean), 0).unwrap();
+    let cut = r#"[{"from_s": 2.0, "to_s": 2.4, "fault": {"type": "power_loss"}}]"#;
+    let r = run_scenario(&campaign("wire", cut, lean), 0).unwrap();
+    assert!(matches!(r.end, RunEnd::Completed));
+    let t = r.series.channel("t").unwrap();
+    let theta = r.series.channel("theta").unwrap();
+    let at = |x: f64| t.iter().position(|&s| s >= x).unwrap();
+    let clean_theta = clean.series.channel("theta").unwrap();
+    assert_eq!(
+        theta[..at(2.0)],
+        clean_theta[..at(2.0)],
+        "identical until the power goes"
+    );
+    let gap = (theta[at(2.39)] - clean_theta[at(2.39)]).abs();
+    assert!(
+        gap > 1e-3,
+        "without torque the body departs from the powered run: {gap} rad"
+    );
+    let volts = r.series.channel("voltage").unwrap();
+    assert!(
+        volts[at(2.0)..at(2.4)].iter().all(|&v| v == 0.0),
+        "no voltage reaches the motors"
+    );
+    assert!(volts[at(2.5)..].iter().any(|&v| v != 0.0), "power returns");
+    // No telemetry while unpowered: the estimate channel holds its last value.
+    let fd_hat = r.series.channel("fd_hat").unwrap();
+    assert!(fd_hat[at(2.05)..at(2.39)].windows(2).all(|w| w[0] == w[1]));
+}

@@ -318,18 +318,26 @@ impl<'a> Bench<'a> {
             force_n: raw.force_n * scale,
             moment_nm: raw.moment_nm * scale,
         };
+        // Transport delay faults decide which reply is applied now.
+        let held = &self.faults.delay(t, *held);
         let volts = [held.motor_left_mv, held.motor_right_mv]
             .map(|mv| self.faults.actuator(t, f64::from(mv) / 1e3));
         let (kin, theta_now) = (self.kin, self.state.theta);
+        // Without power the bridge is off: no torque and no back-EMF braking.
+        let powered = !self.faults.power_lost(t);
         let input = Input {
             voltage_v: volts,
             push,
-            amplifier_enabled: true,
+            amplifier_enabled: powered,
         };
         let step = self.plant.step(&mut self.state, self.dt, &input)?;
         let theta_hat = f64::from(held.theta_hat_urad) / 1e6;
         let fd_hat = f64::from(held.fd_hat_mn) / 1e3;
-        let applied = 0.5 * (step.applied_voltage_v[0] + step.applied_voltage_v[1]);
+        let applied = if powered {
+            0.5 * (step.applied_voltage_v[0] + step.applied_voltage_v[1])
+        } else {
+            0.0
+        };
         let sample = Sample {
             t,
             phi: kin.phi,

@@ -7,7 +7,7 @@
 use super::link::LinkKind;
 use serde::{Deserialize, Serialize};
 use wiprig_plant_emulator::rng::NoiseRng;
-use wiprig_protocol::SensorFrame;
+use wiprig_protocol::{ActuatorFrame, SensorFrame};
 
 /// A raw sensor channel of the sensor frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -63,7 +63,17 @@ pub enum Fault {
         /// Each sensor frame the rig would send is dropped with this probability.
         #[serde(default)]
         drop_frame_probability: f64,
+        /// The rig applies each reply this many periods after it arrived (transport latency).
+        #[serde(default)]
+        delay_periods: u32,
+        /// Plus a random 0..=jitter_periods more, per reply.
+        #[serde(default)]
+        jitter_periods: u32,
     },
+    /// The DUT loses power: no frame goes either way and the motor bridge gets no command
+    /// (it is off: no torque, no braking). Afterwards traffic resumes; what the DUT does then
+    /// (resume, or stay in its safe state) is what the run measures.
+    PowerLoss,
 }
 
 fn one() -> f64 {
@@ -153,12 +163,20 @@ impl FaultSpec {
                     return Err(format!("saturation_v must be > 0, got {s}"));
                 }
             }
+            Fault::PowerLoss => {}
             Fault::Link {
                 corrupt_byte_probability,
                 drop_frame_probability,
+                delay_periods,
+                jitter_periods,
             } => {
                 probability("corrupt_byte_probability", corrupt_byte_probability)?;
                 probability("drop_frame_probability", drop_frame_probability)?;
+                if delay_periods as usize + jitter_periods as usize > MAX_DELAY_PERIODS {
+                    return Err(format!(
+                        "delay_periods + jitter_periods must be <= {MAX_DELAY_PERIODS}"
+                    ));
+                }
                 if corrupt_byte_probability > 0.0 && *link == LinkKind::InProcess {
                     return Err("byte corruption needs a link that carries bytes (wire, pty, serial); in-process passes frames as values".into());
                 }
@@ -168,6 +186,9 @@ impl FaultSpec {
     }
 }
 
+/// Longest reply delay the delay line holds (periods).
+pub const MAX_DELAY_PERIODS: usize = 1000;
+
 /// Applies the active faults of a run; owns the faults' own random stream so that adding a
 /// fault never changes the sensor noise.
 pub struct FaultInjector {
@@ -175,6 +196,11 @@ pub struct FaultInjector {
     rng: NoiseRng,
     /// The value each stuck sensor fault froze at (by fault index).
     stuck: Vec<Option<f64>>,
+    /// Replies waiting to be applied: (due sample index, reply).
+    delayed: std::collections::VecDeque<(u64, ActuatorFrame)>,
+    /// The reply currently applied by the delay line.
+    current: Option<ActuatorFrame>,
+    sample: u64,
 }
 
 fn channel_value(f: &SensorFrame, c: SensorChannel) -> f64 {
@@ -206,6 +232,9 @@ impl FaultInjector {
             faults: faults.to_vec(),
             rng: NoiseRng::new(seed, wiprig_plant_emulator::rng::stream::SCRIPTS + 1),
             stuck: vec![None; faults.len()],
+            delayed: std::collections::VecDeque::new(),
+            current: None,
+            sample: 0,
         }
     }
 
@@ -278,12 +307,63 @@ impl FaultInjector {
                 Fault::Link {
                     corrupt_byte_probability,
                     drop_frame_probability,
+                    ..
                 } => (
                     c.max(corrupt_byte_probability),
                     d.max(drop_frame_probability),
                 ),
                 _ => (c, d),
             })
+    }
+
+    /// Whether the DUT is without power at `t`.
+    pub fn power_lost(&self, t: f64) -> bool {
+        self.faults
+            .iter()
+            .any(|s| s.active(t) && matches!(s.fault, Fault::PowerLoss))
+    }
+
+    /// The reply to apply for the sample at `t`, given the newest one received: passes it
+    /// through, or, under a delay fault, the one that is due now (the previous one held until
+    /// then). Called once per applied sample.
+    pub fn delay(&mut self, t: f64, newest: ActuatorFrame) -> ActuatorFrame {
+        let (delay, jitter) =
+            self.faults
+                .iter()
+                .filter(|s| s.active(t))
+                .fold((0, 0), |(d, j), s| match s.fault {
+                    Fault::Link {
+                        delay_periods,
+                        jitter_periods,
+                        ..
+                    } => (d.max(delay_periods), j.max(jitter_periods)),
+                    _ => (d, j),
+                });
+        let k = self.sample;
+        self.sample += 1;
+        if delay == 0 && jitter == 0 && self.delayed.is_empty() {
+            self.current = Some(newest);
+            return newest;
+        }
+        let extra = if jitter > 0 {
+            ((self.rng.uniform() * f64::from(jitter + 1)) as u64).min(u64::from(jitter))
+        } else {
+            0
+        };
+        // Keep arrival order: a reply never overtakes an older one on a serial line.
+        let due = k + u64::from(delay) + extra;
+        let due = self.delayed.back().map_or(due, |&(d, _)| due.max(d));
+        if self.delayed.len() <= MAX_DELAY_PERIODS {
+            self.delayed.push_back((due, newest));
+        }
+        while let Some(&(d, f)) = self.delayed.front() {
+            if d > k {
+                break;
+            }
+            self.current = Some(f);
+            self.delayed.pop_front();
+        }
+        self.current.unwrap_or_default()
     }
 
     /// Whether to drop the sensor frame at `t`.

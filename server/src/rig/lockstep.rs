@@ -31,6 +31,15 @@ pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<Run
         let t = k as f64 * bench.dt;
         let rig_time_us = (sent as f64 * period_us).round() as u64;
         tx.link.set_time_us(rig_time_us);
+        if bench.faults.power_lost(t) {
+            // Silence both ways; the DUT's own clock runs on (a simulated DUT polls its
+            // watchdog), and the plant goes on without torque.
+            sent += 1;
+            while let Ok(Some(_)) = tx.link.recv(Duration::ZERO) {}
+            bench.advance(t, &held, &mut rec)?;
+            k += 1;
+            continue;
+        }
         let frame = bench.sensor_frame(t, rig_time_us);
         let dropped = bench.link_faults(t, tx.link);
         let reply = if dropped {

@@ -244,6 +244,10 @@ fn run_loop(
             bench.advance(t, &held, &mut rec)?;
             k += 1;
         }
+        if bench.faults.power_lost(t) {
+            // No frames while the DUT is without power.
+            continue;
+        }
         let frame = bench.sensor_frame(t, now.duration_since(epoch).as_micros() as u64);
         if bench.link_faults(t, tx.link) {
             // Dropped on the way: it will count as lost.
