@@ -252,3 +252,27 @@ fn power_loss_silences_the_link_and_removes_the_torque() {
     let fd_hat = r.series.channel("fd_hat").unwrap();
     assert!(fd_hat[at(2.05)..at(2.39)].windows(2).all(|w| w[0] == w[1]));
 }
+
+#[test]
+fn encoder_count_loss_leaves_a_lasting_offset_the_wheel_loop_follows() {
+    // While driving back under a lean, half the left encoder's counts are missed: the DUT's wheel
+    // angle (the mean of both encoders) falls behind, so it drives further than it thinks.
+    let lean = r#"[{"type": "step", "start_s": 0.5, "force_n": 10.0}]"#;
+    let clean = run_scenario(&campaign("in-process", "[]", lean), 0).unwrap();
+    let loss = r#"[{"from_s": 0.5, "to_s": 2.5, "fault": {"type": "encoder_count_loss", "channel": "encoder_left", "fraction": 0.5}}]"#;
+    let r = run_scenario(&campaign("in-process", loss, lean), 0).unwrap();
+    let (phi_clean, phi_loss) = (clean.metrics.final_phi_rad, r.metrics.final_phi_rad);
+    assert!(
+        phi_clean < -0.5,
+        "the lean moves the robot back: {phi_clean}"
+    );
+    assert!(
+        phi_loss < phi_clean - 0.1,
+        "lost counts make it travel further: {phi_loss} vs {phi_clean}"
+    );
+    let bad = CampaignSpec::from_json(
+        r#"{"name": "f", "link": "wire", "scenarios": [{"name": "s", "duration_s": 1,
+        "faults": [{"from_s": 0, "to_s": 1, "fault": {"type": "encoder_count_loss", "channel": "gyro", "fraction": 0.1}}]}]}"#,
+    );
+    assert!(bad.unwrap_err().to_string().contains("encoder channel"));
+}

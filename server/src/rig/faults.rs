@@ -43,6 +43,13 @@ pub enum Fault {
         #[serde(default)]
         dropout: bool,
     },
+    /// The quadrature decoder misses this fraction of the counts of one encoder (noise on the
+    /// A/B lines, a too-slow counter). Missed counts are gone for good: the offset they leave
+    /// stays after the window.
+    EncoderCountLoss {
+        channel: SensorChannel,
+        fraction: f64,
+    },
     /// The power stage does not apply what was commanded: v = gain * (dead-banded command) +
     /// offset, then clipped at +-saturation_v.
     Actuator {
@@ -164,6 +171,17 @@ impl FaultSpec {
                 }
             }
             Fault::PowerLoss => {}
+            Fault::EncoderCountLoss { channel, fraction } => {
+                if !matches!(
+                    channel,
+                    SensorChannel::EncoderLeft | SensorChannel::EncoderRight
+                ) {
+                    return Err(format!(
+                        "encoder_count_loss needs an encoder channel, got {channel:?}"
+                    ));
+                }
+                probability("fraction", fraction)?;
+            }
             Fault::Link {
                 corrupt_byte_probability,
                 drop_frame_probability,
@@ -196,6 +214,8 @@ pub struct FaultInjector {
     rng: NoiseRng,
     /// The value each stuck sensor fault froze at (by fault index).
     stuck: Vec<Option<f64>>,
+    /// Per encoder-count-loss fault: the last true count seen and the counts lost so far.
+    lost_counts: Vec<(Option<f64>, f64)>,
     /// Replies waiting to be applied: (due sample index, reply).
     delayed: std::collections::VecDeque<(u64, ActuatorFrame)>,
     /// The reply currently applied by the delay line.
@@ -232,6 +252,7 @@ impl FaultInjector {
             faults: faults.to_vec(),
             rng: NoiseRng::new(seed, wiprig_plant_emulator::rng::stream::SCRIPTS + 1),
             stuck: vec![None; faults.len()],
+            lost_counts: vec![(None, 0.0); faults.len()],
             delayed: std::collections::VecDeque::new(),
             current: None,
             sample: 0,
@@ -245,6 +266,18 @@ impl FaultInjector {
     /// Sensor faults on the frame about to be sent at run time `t`.
     pub fn sensors(&mut self, t: f64, frame: &mut SensorFrame) {
         for (i, spec) in self.faults.iter().enumerate() {
+            if let Fault::EncoderCountLoss { channel, fraction } = spec.fault {
+                let clean = channel_value(frame, channel);
+                let (last, lost) = &mut self.lost_counts[i];
+                if let Some(prev) = *last
+                    && spec.active(t)
+                {
+                    *lost += fraction * (clean - prev);
+                }
+                *last = Some(clean);
+                set_channel(frame, channel, clean - lost.trunc());
+                continue;
+            }
             let Fault::Sensor {
                 channel,
                 bias_lsb,
