@@ -63,7 +63,10 @@ pub fn firmware_spec(params: &Params, opts: &BuildOptions) -> Result<FirmwareSpe
             basis(ObserverChoice::MinNorm)?,
             basis(ObserverChoice::WheelRow)?,
         ],
-        sensing: opts.sensing,
+        sensing: SensingConfig {
+            wheel_radius_m: params.r,
+            ..opts.sensing
+        },
         defaults: Settings {
             hfmc: opts.hfmc,
             observer: opts.design.observer_gain,

@@ -244,3 +244,9 @@ fn the_default_configuration_is_hfmc_on() {
     let out = run(PUSH_50N, None, PlantState::default(), 6.0, 5);
     assert!(!out.fell && out.max_tilt_rad < 0.3);
 }
+
+#[test]
+fn accelerometer_compensation_is_on_in_the_reference_build() {
+    let spec = reference::firmware_spec(&Params::reference(), &BuildOptions::default()).unwrap();
+    assert_eq!(spec.sensing.wheel_radius_m, Params::reference().r);
+}

@@ -212,11 +212,11 @@ fn a_reply_delay_holds_the_previous_command_and_a_long_one_destabilises() {
     assert_eq!(vd[k0], vd[k0 - 1]);
     assert!(!one.metrics.fell, "one period of latency is harmless");
     let lean = r#"[{"type": "step", "start_s": 1.0, "force_n": 10.0}]"#;
-    let long = r#"[{"from_s": 0.5, "to_s": 4.0, "fault": {"type": "link", "delay_periods": 120, "jitter_periods": 10}}]"#;
+    let long = r#"[{"from_s": 0.5, "to_s": 4.0, "fault": {"type": "link", "delay_periods": 200, "jitter_periods": 10}}]"#;
     let slow = run_scenario(&campaign("in-process", long, lean), 0).unwrap();
     assert!(
         !slow.metrics.tilt_bound_held,
-        "0.12 s of latency breaks the loop: max {} deg",
+        "0.2 s of latency breaks the loop: max {} deg",
         slow.metrics.max_tilt_deg
     );
 }

@@ -46,6 +46,18 @@ fn paper_b_without_hfmc_exceeds_the_bound_and_with_hfmc_yields() {
     assert_eq!(on.firmware.name, "wiprig-rs");
     assert_eq!(on.timing.frames_lost, 0);
     assert_eq!(on.series.len(), 60_000);
+    // The firmware removes the axle's acceleration from the accelerometer, so the tilt
+    // estimate holds through the push (uncompensated it was 0.07 rad off).
+    let (theta, theta_hat) = (
+        on.series.channel("theta").unwrap(),
+        on.series.channel("theta_hat").unwrap(),
+    );
+    let worst = theta
+        .iter()
+        .zip(theta_hat)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.02, "tilt estimate off by {worst} rad");
 }
 
 #[test]

@@ -25,6 +25,14 @@ pub struct SensingConfig {
     pub rate_filter_tau_s: f64,
     /// Samples averaged at start to estimate the gyro bias (the robot is at rest on average).
     pub bias_calibration_samples: u32,
+    /// Wheel radius (m) for removing the axle's own acceleration, r phi'', from the
+    /// accelerometer before it is read as tilt; 0 disables it. Under a push the robot
+    /// accelerates for about a second and the uncompensated accelerometer reads
+    /// theta - a_x/g, tenths of a radian off.
+    pub wheel_radius_m: f64,
+    /// Low-pass time constant of the wheel-acceleration estimate (s): it is the derivative of
+    /// an encoder rate, far too noisy raw.
+    pub axle_accel_tau_s: f64,
 }
 
 impl Default for SensingConfig {
@@ -37,6 +45,8 @@ impl Default for SensingConfig {
             complementary_tau_s: 2.0,
             rate_filter_tau_s: 0.004,
             bias_calibration_samples: 200,
+            wheel_radius_m: 0.0,
+            axle_accel_tau_s: 0.05,
         }
     }
 }
@@ -72,6 +82,8 @@ pub struct Sensing {
     bias_sum: f64,
     bias_n: u32,
     bias: f64,
+    phi_dot: f64,
+    phi_ddot: f64,
 }
 
 impl Sensing {
@@ -93,6 +105,11 @@ impl Sensing {
         let theta_dot = gyro - self.bias;
         let fx = f64::from(raw.accel_x) * cfg.accel_m_s2_per_lsb;
         let fz = f64::from(raw.accel_z) * cfg.accel_m_s2_per_lsb;
+        // The axle's horizontal acceleration r phi'' (world x) seen in body axes; what is left
+        // is gravity and the body's own rotation about the axle.
+        let a_axle = cfg.wheel_radius_m * self.phi_ddot;
+        let (s_th, c_th) = (libm::sin(self.theta), libm::cos(self.theta));
+        let (fx, fz) = (fx - a_axle * c_th, fz - a_axle * s_th);
         // At rest the accelerometer reads f = (-g sin theta, g cos theta) in body axes.
         let theta_acc = libm::atan2(-fx, fz);
 
@@ -125,6 +142,14 @@ impl Sensing {
         let rel_rate_raw = 0.5 * (delta[0] + delta[1]) * per_count / dt;
         let b = dt / (cfg.rate_filter_tau_s + dt);
         self.rel_rate += b * (rel_rate_raw - self.rel_rate);
+
+        // Wheel acceleration for the next sample's accelerometer compensation.
+        let phi_dot = self.rel_rate + theta_dot;
+        if self.bias_n > 1 {
+            let c = dt / (cfg.axle_accel_tau_s + dt);
+            self.phi_ddot += c * ((phi_dot - self.phi_dot) / dt - self.phi_ddot);
+        }
+        self.phi_dot = phi_dot;
 
         // Encoders measure the wheel relative to the body: phi = (phi - theta) + theta.
         let x = [
