@@ -245,32 +245,31 @@ impl Plant {
             enabled: input.amplifier_enabled,
         };
 
-        let substeps = self.config.substeps.max(1);
-        let h = dt / f64::from(substeps);
-        let mut x: X = [
-            state.phi,
-            state.phi_dot,
-            state.theta,
-            state.theta_dot,
-            state.current_a[0],
-            state.current_a[1],
-        ];
-        if !drive.enabled {
-            // Open terminals: the current is gone at once (no freewheel path modelled).
-            x[4] = 0.0;
-            x[5] = 0.0;
-        }
-        for k in 0..substeps {
-            x = self.rk4(&x, h, &drive, state.fallen);
-            if !state.fallen && x[2].abs() >= self.config.fall_angle_rad {
-                // Ground contact: the body comes to rest on the floor. The impact is inelastic
-                // (no bounce) and the pitch stays pinned from now on.
-                x[2] = self.config.fall_angle_rad.copysign(x[2]);
-                x[3] = 0.0;
-                state.fallen = true;
-                state.fell_at_s = Some(state.t + h * f64::from(k + 1));
+        // Without inductance the currents are not states: integrate 4 states, not 6 (a third
+        // less work in the hot loop).
+        let (x, dx) = match self.config.armature_inductance_h {
+            None => {
+                let x0 = [state.phi, state.phi_dot, state.theta, state.theta_dot];
+                let (x, dx) = self.integrate(state, x0, dt, &drive);
+                (pad(x), pad(dx))
             }
-        }
+            Some(_) => {
+                let mut x0 = [
+                    state.phi,
+                    state.phi_dot,
+                    state.theta,
+                    state.theta_dot,
+                    state.current_a[0],
+                    state.current_a[1],
+                ];
+                if !drive.enabled {
+                    // Open terminals: the current is gone at once (no freewheel path modelled).
+                    x0[4] = 0.0;
+                    x0[5] = 0.0;
+                }
+                self.integrate(state, x0, dt, &drive)
+            }
+        };
         if !x.iter().all(|v| v.is_finite()) {
             return Err(PlantError::Diverged(state.t));
         }
@@ -279,7 +278,6 @@ impl Plant {
         state.phi_dot = x[1];
         state.theta = x[2];
         state.theta_dot = x[3];
-        let dx = self.derivative(&x, &drive, state.fallen);
         state.current_a = self.currents(&x, &drive);
         Ok(StepOutput {
             kinematics: Kinematics {
@@ -295,14 +293,42 @@ impl Plant {
         })
     }
 
+    /// `config.substeps` RK4 substeps over `dt` with ground contact; returns the final state and
+    /// its derivative (the accelerations the sensors need). `N` is 4 (quasi-static currents) or
+    /// 6 (with the two armature currents).
     #[inline]
-    fn rk4(&self, x: &X, h: f64, drive: &Drive, fallen: bool) -> X {
+    fn integrate<const N: usize>(
+        &self,
+        state: &mut PlantState,
+        mut x: [f64; N],
+        dt: f64,
+        drive: &Drive,
+    ) -> ([f64; N], [f64; N]) {
+        let substeps = self.config.substeps.max(1);
+        let h = dt / f64::from(substeps);
+        for k in 0..substeps {
+            x = self.rk4(&x, h, drive, state.fallen);
+            if !state.fallen && x[2].abs() >= self.config.fall_angle_rad {
+                // Ground contact: the body comes to rest on the floor. The impact is inelastic
+                // (no bounce) and the pitch stays pinned from now on.
+                x[2] = self.config.fall_angle_rad.copysign(x[2]);
+                x[3] = 0.0;
+                state.fallen = true;
+                state.fell_at_s = Some(state.t + h * f64::from(k + 1));
+            }
+        }
+        let dx = self.derivative(&x, drive, state.fallen);
+        (x, dx)
+    }
+
+    #[inline]
+    fn rk4<const N: usize>(&self, x: &[f64; N], h: f64, drive: &Drive, fallen: bool) -> [f64; N] {
         let k1 = self.derivative(x, drive, fallen);
         let k2 = self.derivative(&axpy(x, 0.5 * h, &k1), drive, fallen);
         let k3 = self.derivative(&axpy(x, 0.5 * h, &k2), drive, fallen);
         let k4 = self.derivative(&axpy(x, h, &k3), drive, fallen);
         let mut out = *x;
-        for i in 0..6 {
+        for i in 0..N {
             out[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
         out
@@ -324,7 +350,7 @@ impl Plant {
 
     /// Total motor torque on the wheels (N m) and current derivatives (A/s).
     #[inline]
-    fn motor(&self, x: &X, drive: &Drive) -> (f64, [f64; 2]) {
+    fn motor<const N: usize>(&self, x: &[f64; N], drive: &Drive) -> (f64, [f64; 2]) {
         let p = &self.config.params;
         let w = x[1] - x[3];
         let friction = 2.0 * p.n * p.n * p.b_m * w;
@@ -337,19 +363,24 @@ impl Plant {
                 (self.c.alpha * v_mean - self.c.beta * w, [0.0; 2])
             }
             Some(l) => {
+                // Only reached with N = 6 (the currents are states).
+                let (i_l, i_r) = (
+                    x.get(4).copied().unwrap_or(0.0),
+                    x.get(5).copied().unwrap_or(0.0),
+                );
                 let emf = p.n * p.K_e * w;
                 let di = [
-                    (drive.v[0] - p.R_m * x[4] - emf) / l,
-                    (drive.v[1] - p.R_m * x[5] - emf) / l,
+                    (drive.v[0] - p.R_m * i_l - emf) / l,
+                    (drive.v[1] - p.R_m * i_r - emf) / l,
                 ];
-                (p.n * p.K_t * (x[4] + x[5]) - friction, di)
+                (p.n * p.K_t * (i_l + i_r) - friction, di)
             }
         }
     }
 
     /// dx/dt of the full nonlinear model.
     #[inline]
-    fn derivative(&self, x: &X, drive: &Drive, fallen: bool) -> X {
+    fn derivative<const N: usize>(&self, x: &[f64; N], drive: &Drive, fallen: bool) -> [f64; N] {
         let c = &self.c;
         let (torque, di) = self.motor(x, drive);
         let (s, co) = x[2].sin_cos();
@@ -359,7 +390,7 @@ impl Plant {
         let rhs_phi = torque + c.mrl * s * x[3] * x[3] - f * r;
         if fallen {
             // Pitch pinned by the floor: one degree of freedom left, the wheel.
-            return [x[1], rhs_phi / c.e11, 0.0, 0.0, di[0], di[1]];
+            return rates_of(x, 0.0, rhs_phi / c.e11, 0.0, di);
         }
         let rhs_theta = -torque + c.mgl * s - drive.push.moment_nm * co;
         let e12 = c.mrl * co - c.n2jm;
@@ -367,7 +398,7 @@ impl Plant {
         let inv_det = 1.0 / (c.e11 * c.e22 - e12 * e12);
         let phi_dd = (c.e22 * rhs_phi - e12 * rhs_theta) * inv_det;
         let theta_dd = (c.e11 * rhs_theta - e12 * rhs_phi) * inv_det;
-        [x[1], phi_dd, x[3], theta_dd, di[0], di[1]]
+        rates_of(x, x[3], phi_dd, theta_dd, di)
     }
 
     /// dx/dt of `[phi, phi', theta, theta']` under `voltage` (same on both motors, *not*
@@ -383,8 +414,7 @@ impl Plant {
             push,
             enabled: true,
         };
-        let dx = plant.derivative(&[x[0], x[1], x[2], x[3], 0.0, 0.0], &drive, false);
-        [dx[0], dx[1], dx[2], dx[3]]
+        plant.derivative(&x, &drive, false)
     }
 
     /// Mechanical energy (J): kinetic 1/2 q'^T E(theta) q' plus the body's potential M g l cos
@@ -413,10 +443,36 @@ struct Drive {
 }
 
 #[inline]
-fn axpy(x: &X, a: f64, k: &X) -> X {
+fn axpy<const N: usize>(x: &[f64; N], a: f64, k: &[f64; N]) -> [f64; N] {
     let mut out = *x;
-    for i in 0..6 {
+    for i in 0..N {
         out[i] += a * k[i];
     }
     out
+}
+
+/// dx/dt from the rates and accelerations (and, with N = 6, the current derivatives `di`).
+#[inline]
+fn rates_of<const N: usize>(
+    x: &[f64; N],
+    theta_dot: f64,
+    phi_dd: f64,
+    theta_dd: f64,
+    di: [f64; 2],
+) -> [f64; N] {
+    let mut out = [0.0; N];
+    out[0] = x[1];
+    out[1] = phi_dd;
+    out[2] = theta_dot;
+    out[3] = theta_dd;
+    for (o, d) in out.iter_mut().skip(4).zip(di) {
+        *o = d;
+    }
+    out
+}
+
+/// A 4-state vector as the 6-state layout (currents 0: they are not states then).
+#[inline]
+fn pad(x: [f64; 4]) -> X {
+    [x[0], x[1], x[2], x[3], 0.0, 0.0]
 }
