@@ -1,0 +1,575 @@
+//! The campaign store: one SQLite file (WAL) holding campaigns, their runs, per-run metrics and
+//! verdicts, and the full-rate series as lossless BLOB chunks. Schema: `migrations/`, embedded
+//! with `sqlx::migrate!` and applied by [`Store::open`].
+//!
+//! Runtime queries only (no compile-time macros, no `DATABASE_URL`). The rig loop never awaits
+//! the store: a run's whole result is written once, in one transaction, by [`Store::finish_run`].
+
+mod codec;
+
+use crate::rig::criteria::{Op, Verdict, Window};
+use crate::rig::lockstep::{RunEnd, RunResult};
+use crate::rig::metrics::{RunMetrics, TimingMetrics};
+use crate::rig::series::{CHANNELS, Series};
+use crate::rig::spec::CampaignSpec;
+use serde_json::Value;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{FromRow, SqlitePool};
+use std::collections::BTreeMap;
+use std::str::FromStr;
+use std::time::Duration;
+
+pub use codec::{DEFLATE, RAW, XOR_SHUFFLE_DEFLATE};
+pub use types::*;
+
+/// Samples per series chunk (64 KiB of raw f64 per channel chunk).
+pub const CHUNK_SAMPLES: usize = 8192;
+
+/// Current time as SQL: RFC 3339 UTC with milliseconds.
+const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
+
+/// SQL text built only from this module's constants and generated `?N` placeholders (never
+/// from a caller's string: those are always bound).
+macro_rules! sqlf {
+    ($($arg:tt)*) => {
+        sqlx::AssertSqlSafe(format!($($arg)*))
+    };
+}
+
+mod series;
+mod types;
+
+use series::encode_series;
+use types::{CampaignRaw, RunRaw, invalid};
+
+const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.status, \
+     c.created_at, c.started_at, c.finished_at, c.error, \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id) AS runs_total, \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id \
+        AND r.status NOT IN ('queued', 'running')) AS runs_finished, \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.verdict = 'pass') AS runs_passed \
+     FROM campaigns c";
+
+const RUN_SELECT: &str = "SELECT id, campaign_id, ordinal, label, sweep_values, status, verdict, \
+     \"end\", run_spec, seed, link, firmware_name, firmware_version, firmware_capabilities, \
+     protocol_version, metrics, timing, realtime, faults, error, started_at, finished_at FROM runs";
+
+const CAMPAIGN_FILTER: &str = " WHERE (?1 IS NULL OR c.status = ?1) \
+     AND (?2 IS NULL OR c.preset = ?2) \
+     AND (?3 IS NULL OR EXISTS (SELECT 1 FROM runs r WHERE r.campaign_id = c.id \
+        AND (r.firmware_name = ?3 OR r.firmware_version = ?3 \
+             OR r.firmware_name || ' ' || r.firmware_version = ?3)))";
+
+/// The campaign store. Cheap to clone (a pool handle).
+#[derive(Debug, Clone)]
+pub struct Store {
+    pool: SqlitePool,
+}
+
+impl Store {
+    /// Opens (creating it if missing) and migrates the store at `url_or_path`: a `sqlite:` URL
+    /// or a file path. WAL journal, 5 s busy timeout, foreign keys on.
+    pub async fn open(url_or_path: &str) -> Result<Store, StoreError> {
+        let options = if url_or_path.starts_with("sqlite:") {
+            SqliteConnectOptions::from_str(url_or_path)?
+        } else {
+            SqliteConnectOptions::new().filename(url_or_path)
+        };
+        let in_memory = url_or_path.contains(":memory:") || url_or_path.contains("mode=memory");
+        let options = options
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(Duration::from_secs(5))
+            .foreign_keys(true);
+        let pool = SqlitePoolOptions::new()
+            // An in-memory database lives in one connection.
+            .max_connections(if in_memory { 1 } else { 4 })
+            .connect_with(options)
+            .await?;
+        sqlx::migrate!("../migrations").run(&pool).await?;
+        Ok(Store { pool })
+    }
+
+    /// The pool, for checks and for queries this module does not offer.
+    pub fn pool(&self) -> &SqlitePool {
+        &self.pool
+    }
+
+    /// Closes every connection (checkpointing the WAL); the store is unusable afterwards.
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+
+    /// Records a submitted campaign, `queued`.
+    pub async fn create_campaign(
+        &self,
+        spec: &CampaignSpec,
+        preset: Option<&str>,
+    ) -> Result<CampaignId, StoreError> {
+        let json = serde_json::to_string(spec)
+            .map_err(|e| invalid("spec", format!("does not serialize: {e}")))?;
+        let id = sqlx::query_scalar::<_, i64>(sqlf!(
+            "INSERT INTO campaigns (name, preset, spec, seed, created_at) \
+             VALUES (?1, ?2, ?3, ?4, {NOW}) RETURNING id"
+        ))
+        .bind(&spec.name)
+        .bind(preset)
+        .bind(json)
+        .bind(spec.seed as i64)
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(id)
+    }
+
+    /// Moves a campaign to `status`: `running` stamps `started_at` (once), a terminal status
+    /// `finished_at` and `error`. A terminal campaign never changes again (Invalid).
+    pub async fn set_campaign_status(
+        &self,
+        id: CampaignId,
+        status: CampaignStatus,
+        error: Option<&str>,
+    ) -> Result<(), StoreError> {
+        let done = sqlx::query(sqlf!(
+            "UPDATE campaigns SET status = ?2, error = ?3, \
+               started_at = CASE WHEN ?2 = 'running' THEN coalesce(started_at, {NOW}) ELSE started_at END, \
+               finished_at = CASE WHEN ?2 IN ('completed', 'cancelled', 'failed') THEN {NOW} ELSE finished_at END \
+             WHERE id = ?1 AND status NOT IN ('completed', 'cancelled', 'failed')"
+        ))
+        .bind(id)
+        .bind(status.as_str())
+        .bind(error)
+        .execute(&self.pool)
+        .await?;
+        if done.rows_affected() == 1 {
+            return Ok(());
+        }
+        match self.get_campaign(id).await? {
+            None => Err(StoreError::NotFound {
+                what: "campaign",
+                id,
+            }),
+            Some(c) => Err(invalid(
+                "status",
+                format!("campaign {id} is {} and cannot become {status}", c.status),
+            )),
+        }
+    }
+
+    pub async fn get_campaign(&self, id: CampaignId) -> Result<Option<CampaignRow>, StoreError> {
+        sqlx::query_as::<_, CampaignRaw>(sqlf!("{CAMPAIGN_SELECT} WHERE c.id = ?1"))
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+            .map(CampaignRaw::into_row)
+            .transpose()
+    }
+
+    /// Campaigns matching `filter`, newest first; `page` counts from 1.
+    pub async fn list_campaigns(
+        &self,
+        filter: &CampaignFilter,
+        page: u32,
+        per_page: u32,
+    ) -> Result<Page<CampaignRow>, StoreError> {
+        if page == 0 {
+            return Err(invalid("page", "pages count from 1"));
+        }
+        if !(1..=MAX_PER_PAGE).contains(&per_page) {
+            return Err(invalid(
+                "per_page",
+                format!("must be 1..={MAX_PER_PAGE}, got {per_page}"),
+            ));
+        }
+        let status = filter.status.map(CampaignStatus::as_str);
+        let total = sqlx::query_scalar::<_, i64>(sqlf!(
+            "SELECT count(*) FROM campaigns c{CAMPAIGN_FILTER}"
+        ))
+        .bind(status)
+        .bind(filter.preset.as_deref())
+        .bind(filter.firmware.as_deref())
+        .fetch_one(&self.pool)
+        .await?;
+        let rows = sqlx::query_as::<_, CampaignRaw>(sqlf!(
+            "{CAMPAIGN_SELECT}{CAMPAIGN_FILTER} ORDER BY c.created_at DESC, c.id DESC LIMIT ?4 OFFSET ?5"
+        ))
+        .bind(status)
+        .bind(filter.preset.as_deref())
+        .bind(filter.firmware.as_deref())
+        .bind(i64::from(per_page))
+        .bind(i64::from(page - 1) * i64::from(per_page))
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(Page {
+            items: rows
+                .into_iter()
+                .map(CampaignRaw::into_row)
+                .collect::<Result<_, _>>()?,
+            total: total as u64,
+            page,
+            per_page,
+        })
+    }
+
+    /// Deletes a campaign and (cascade) its runs, metrics, verdicts and series. A running
+    /// campaign cannot be deleted (Invalid): cancel it first.
+    pub async fn delete_campaign(&self, id: CampaignId) -> Result<(), StoreError> {
+        let Some(c) = self.get_campaign(id).await? else {
+            return Err(StoreError::NotFound {
+                what: "campaign",
+                id,
+            });
+        };
+        if c.status == CampaignStatus::Running {
+            return Err(invalid("status", format!("campaign {id} is running")));
+        }
+        sqlx::query("DELETE FROM campaigns WHERE id = ?1")
+            .bind(id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Plans a run, `queued`.
+    pub async fn create_run(&self, run: NewRun<'_>) -> Result<RunId, StoreError> {
+        let values = serde_json::to_string(run.sweep_values)?;
+        let spec = serde_json::to_string(run.run_spec)
+            .map_err(|e| invalid("run_spec", format!("does not serialize: {e}")))?;
+        let result = sqlx::query_scalar::<_, i64>(
+            "INSERT INTO runs (campaign_id, ordinal, label, sweep_values, run_spec, seed, link) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7) RETURNING id",
+        )
+        .bind(run.campaign_id)
+        .bind(i64::from(run.ordinal))
+        .bind(run.label)
+        .bind(values)
+        .bind(spec)
+        .bind(run.seed as i64)
+        .bind(run.link)
+        .fetch_one(&self.pool)
+        .await;
+        match result {
+            Ok(id) => Ok(id),
+            Err(sqlx::Error::Database(e)) if e.is_foreign_key_violation() => {
+                Err(StoreError::NotFound {
+                    what: "campaign",
+                    id: run.campaign_id,
+                })
+            }
+            Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Err(invalid(
+                "ordinal",
+                format!(
+                    "campaign {} already has a run {}",
+                    run.campaign_id, run.ordinal
+                ),
+            )),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// `queued` -> `running`, stamping `started_at`.
+    pub async fn mark_run_running(&self, id: RunId) -> Result<(), StoreError> {
+        let done = sqlx::query(sqlf!(
+            "UPDATE runs SET status = 'running', started_at = {NOW} \
+             WHERE id = ?1 AND status = 'queued'"
+        ))
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
+        self.transition_checked(id, done.rows_affected(), RunStatus::Running)
+            .await
+    }
+
+    async fn transition_checked(
+        &self,
+        id: RunId,
+        affected: u64,
+        to: RunStatus,
+    ) -> Result<(), StoreError> {
+        if affected == 1 {
+            return Ok(());
+        }
+        let status: Option<String> = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        match status {
+            None => Err(StoreError::NotFound { what: "run", id }),
+            Some(s) => Err(invalid(
+                "status",
+                format!("run {id} is {s} and cannot become {to}"),
+            )),
+        }
+    }
+
+    /// Stores a run's result in one transaction: the run row (status `completed` or
+    /// `link_lost` per [`RunEnd`], verdict, firmware, JSON documents), one `run_metrics` row per
+    /// measured scalar, the verdict rows and the series chunks. Only a queued or running run
+    /// can finish: a stored result is never rewritten (Invalid).
+    pub async fn finish_run(&self, id: RunId, result: &RunResult) -> Result<(), StoreError> {
+        let status = match result.end {
+            RunEnd::Completed => RunStatus::Completed,
+            RunEnd::LinkLost { .. } => RunStatus::LinkLost,
+        };
+        let error = match &result.end {
+            RunEnd::Completed => None,
+            RunEnd::LinkLost { message, .. } => Some(message.as_str()),
+        };
+        let series = &result.series;
+        let t = series.channel("t").unwrap_or(&[]);
+        // Windowed reads bisect `t`: it must be finite and never decrease.
+        let bad_t = t
+            .iter()
+            .position(|x| !x.is_finite())
+            .or_else(|| t.windows(2).position(|w| w[1] < w[0]).map(|k| k + 1));
+        if let Some(k) = bad_t {
+            return Err(invalid(
+                "series.t",
+                format!("t must be finite and non-decreasing (sample {k})"),
+            ));
+        }
+        // Encode before taking the write lock: the transaction holds it for the inserts only.
+        // Compression is CPU work (about 0.5 s for 60 s x 12 channels in release): off the
+        // async workers, on a copy of the series.
+        let owned = series.clone();
+        let chunks = tokio::task::spawn_blocking(move || encode_series(&owned))
+            .await
+            .map_err(|e| StoreError::Corrupt(format!("series encoder panicked: {e}")))?;
+
+        let mut tx = self.pool.begin().await?;
+        let done = sqlx::query(sqlf!(
+            "UPDATE runs SET status = ?2, verdict = ?3, \"end\" = ?4, link = ?5, \
+               firmware_name = ?6, firmware_version = ?7, firmware_capabilities = ?8, \
+               protocol_version = ?9, metrics = ?10, timing = ?11, realtime = ?12, faults = ?13, \
+               error = ?14, started_at = coalesce(started_at, {NOW}), finished_at = {NOW} \
+             WHERE id = ?1 AND status IN ('queued', 'running')"
+        ))
+        .bind(id)
+        .bind(status.as_str())
+        .bind(if result.passed { "pass" } else { "fail" })
+        .bind(serde_json::to_string(&result.end)?)
+        .bind(&result.link)
+        .bind(&result.firmware.name)
+        .bind(&result.firmware.version)
+        .bind(i64::from(result.firmware.capabilities))
+        .bind(i64::from(result.firmware.protocol_version))
+        .bind(serde_json::to_string(&result.metrics)?)
+        .bind(serde_json::to_string(&result.timing)?)
+        .bind(
+            result
+                .realtime
+                .as_ref()
+                .map(serde_json::to_string)
+                .transpose()?,
+        )
+        .bind(serde_json::to_string(&result.faults)?)
+        .bind(error)
+        .execute(&mut *tx)
+        .await?;
+        if done.rows_affected() != 1 {
+            tx.rollback().await?;
+            return self.transition_checked(id, 0, status).await;
+        }
+
+        for (name, value) in metric_values(&result.metrics, &result.timing) {
+            sqlx::query("INSERT INTO run_metrics (run_id, name, value) VALUES (?1, ?2, ?3)")
+                .bind(id)
+                .bind(name)
+                .bind(value)
+                .execute(&mut *tx)
+                .await?;
+        }
+        for (idx, v) in result.criteria.iter().enumerate() {
+            sqlx::query(
+                "INSERT INTO verdicts (run_id, idx, metric, op, \"limit\", value, passed, \"window\", message) \
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+            )
+            .bind(id)
+            .bind(idx as i64)
+            .bind(&v.metric)
+            .bind(v.op.symbol())
+            .bind(v.limit)
+            .bind(v.value)
+            .bind(v.passed)
+            .bind(v.window.as_ref().map(serde_json::to_string).transpose()?)
+            .bind(&v.message)
+            .execute(&mut *tx)
+            .await?;
+        }
+        for c in &chunks {
+            sqlx::query(
+                "INSERT INTO series_chunks (run_id, channel, chunk_index, first_sample, n_samples, \
+                   t_first, t_last, encoding, data) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+            )
+            .bind(id)
+            .bind(c.channel)
+            .bind(c.index as i64)
+            .bind(c.first_sample as i64)
+            .bind(c.n_samples as i64)
+            .bind(c.t_first)
+            .bind(c.t_last)
+            .bind(c.encoding)
+            .bind(&c.data)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// A run that could not be carried out (no DUT, refused handshake, ...): `error`, no data.
+    pub async fn fail_run(&self, id: RunId, error: &str) -> Result<(), StoreError> {
+        let done = sqlx::query(sqlf!(
+            "UPDATE runs SET status = 'error', error = ?2, finished_at = {NOW} \
+             WHERE id = ?1 AND status IN ('queued', 'running')"
+        ))
+        .bind(id)
+        .bind(error)
+        .execute(&self.pool)
+        .await?;
+        self.transition_checked(id, done.rows_affected(), RunStatus::Error)
+            .await
+    }
+
+    pub async fn get_run(&self, id: RunId) -> Result<Option<RunRow>, StoreError> {
+        sqlx::query_as::<_, RunRaw>(sqlf!("{RUN_SELECT} WHERE id = ?1"))
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+            .map(RunRaw::into_row)
+            .transpose()
+    }
+
+    /// A campaign's runs in plan order (NotFound for an unknown campaign).
+    pub async fn list_runs(&self, campaign_id: CampaignId) -> Result<Vec<RunRow>, StoreError> {
+        let rows = sqlx::query_as::<_, RunRaw>(sqlf!(
+            "{RUN_SELECT} WHERE campaign_id = ?1 ORDER BY ordinal"
+        ))
+        .bind(campaign_id)
+        .fetch_all(&self.pool)
+        .await?;
+        if rows.is_empty() && self.get_campaign(campaign_id).await?.is_none() {
+            return Err(StoreError::NotFound {
+                what: "campaign",
+                id: campaign_id,
+            });
+        }
+        rows.into_iter().map(RunRaw::into_row).collect()
+    }
+
+    /// The scalar metrics of a run (`run_metrics` rows), by name.
+    pub async fn run_metrics(&self, id: RunId) -> Result<BTreeMap<String, f64>, StoreError> {
+        self.require_run(id).await?;
+        let rows: Vec<(String, f64)> =
+            sqlx::query_as("SELECT name, value FROM run_metrics WHERE run_id = ?1")
+                .bind(id)
+                .fetch_all(&self.pool)
+                .await?;
+        Ok(rows.into_iter().collect())
+    }
+
+    /// The criteria verdicts of a run, in the spec's order.
+    pub async fn run_verdicts(&self, id: RunId) -> Result<Vec<Verdict>, StoreError> {
+        self.require_run(id).await?;
+        #[allow(clippy::type_complexity)]
+        let rows: Vec<(
+            String,
+            String,
+            f64,
+            Option<f64>,
+            bool,
+            Option<String>,
+            String,
+        )> = sqlx::query_as(
+            "SELECT metric, op, \"limit\", value, passed, \"window\", message \
+                 FROM verdicts WHERE run_id = ?1 ORDER BY idx",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.into_iter()
+            .map(|(metric, op, limit, value, passed, window, message)| {
+                let op: Op = serde_json::from_value(Value::String(op))?;
+                let window: Option<Window> =
+                    window.map(|w| serde_json::from_str(&w)).transpose()?;
+                Ok(Verdict {
+                    metric,
+                    op,
+                    limit,
+                    value,
+                    passed,
+                    window,
+                    message,
+                })
+            })
+            .collect()
+    }
+
+    async fn require_run(&self, id: RunId) -> Result<(), StoreError> {
+        let found: Option<i64> = sqlx::query_scalar("SELECT id FROM runs WHERE id = ?1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        found
+            .map(|_| ())
+            .ok_or(StoreError::NotFound { what: "run", id })
+    }
+
+    /// On start: runs left `running` by a crash become `interrupted` (their data so far is
+    /// kept; nothing finished is touched) and their campaigns, and any campaign left `running`,
+    /// become `failed` with error "interrupted". Returns how many runs were marked.
+    pub async fn recover_interrupted(&self) -> Result<u64, StoreError> {
+        let mut tx = self.pool.begin().await?;
+        sqlx::query(sqlf!(
+            "UPDATE campaigns SET status = 'failed', error = 'interrupted', finished_at = {NOW} \
+             WHERE status = 'running' OR (status = 'queued' AND id IN \
+               (SELECT campaign_id FROM runs WHERE status = 'running'))"
+        ))
+        .execute(&mut *tx)
+        .await?;
+        let runs = sqlx::query(sqlf!(
+            "UPDATE runs SET status = 'interrupted', error = 'interrupted', finished_at = {NOW} \
+             WHERE status = 'running'"
+        ))
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(runs.rows_affected())
+    }
+
+    /// `PRAGMA integrity_check`: `Ok(())` when the file is sound, else the problems found.
+    pub async fn integrity_check(&self) -> Result<(), StoreError> {
+        let lines: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check")
+            .fetch_all(&self.pool)
+            .await?;
+        if lines == ["ok"] {
+            Ok(())
+        } else {
+            Err(StoreError::Corrupt(lines.join("; ")))
+        }
+    }
+}
+
+/// Every measured scalar of a run: [`RunMetrics::NAMES`] then [`TimingMetrics::NAMES`].
+pub fn metric_values(metrics: &RunMetrics, timing: &TimingMetrics) -> Vec<(&'static str, f64)> {
+    RunMetrics::NAMES
+        .iter()
+        .filter_map(|&n| metrics.get(n).map(|v| (n, v)))
+        .chain(
+            TimingMetrics::NAMES
+                .iter()
+                .filter_map(|&n| timing.get(n).map(|v| (n, v))),
+        )
+        .collect()
+}
+
+struct EncodedChunk {
+    channel: &'static str,
+    index: usize,
+    first_sample: usize,
+    n_samples: usize,
+    t_first: f64,
+    t_last: f64,
+    encoding: &'static str,
+    data: Vec<u8>,
+}

@@ -1,0 +1,139 @@
+//! The series: chunked, lossless BLOBs; windowed reads touch only the overlapping chunks.
+
+use super::*;
+
+impl Store {
+    /// Full-rate samples of `channels` (all of them when empty) with `t` in `[from_s, to_s)`
+    /// (open ends when `None`). Only the chunks overlapping the window are read. A run without
+    /// a stored series answers empty columns.
+    pub async fn read_series(
+        &self,
+        run_id: RunId,
+        channels: &[&str],
+        from_s: Option<f64>,
+        to_s: Option<f64>,
+    ) -> Result<BTreeMap<String, Vec<f64>>, StoreError> {
+        let wanted: Vec<&str> = if channels.is_empty() {
+            CHANNELS.to_vec()
+        } else {
+            channels.to_vec()
+        };
+        for c in &wanted {
+            if !CHANNELS.contains(c) {
+                return Err(invalid(
+                    "channels",
+                    format!("unknown channel {c:?} (known: {})", CHANNELS.join(", ")),
+                ));
+            }
+        }
+        for (field, v) in [("from", from_s), ("to", to_s)] {
+            if v.is_some_and(|v| !v.is_finite()) {
+                return Err(invalid(field, "must be a finite number of seconds"));
+            }
+        }
+        self.require_run(run_id).await?;
+        let windowed = from_s.is_some() || to_s.is_some();
+        let lo = from_s.unwrap_or(f64::NEG_INFINITY);
+        let hi = to_s.unwrap_or(f64::INFINITY);
+        let mut out: BTreeMap<String, Vec<f64>> =
+            wanted.iter().map(|c| (c.to_string(), Vec::new())).collect();
+        if lo >= hi {
+            return Ok(out);
+        }
+        // The chunks overlapping [lo, hi), always including `t` to cut them exactly.
+        let mut fetch: Vec<&str> = wanted.clone();
+        if windowed && !fetch.contains(&"t") {
+            fetch.push("t");
+        }
+        let placeholders = (0..fetch.len())
+            .map(|i| format!("?{}", i + 4))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let sql = format!(
+            "SELECT channel, chunk_index, n_samples, encoding, data FROM series_chunks \
+             WHERE run_id = ?1 AND t_last >= ?2 AND t_first < ?3 AND channel IN ({placeholders}) \
+             ORDER BY channel, chunk_index"
+        );
+        let mut q =
+            sqlx::query_as::<_, (String, i64, i64, String, Vec<u8>)>(sqlx::AssertSqlSafe(sql))
+                .bind(run_id)
+                .bind(lo)
+                .bind(hi);
+        for c in &fetch {
+            q = q.bind(*c);
+        }
+        let rows = q.fetch_all(&self.pool).await?;
+        let mut decoded: BTreeMap<String, Vec<(i64, Vec<f64>)>> = BTreeMap::new();
+        for (channel, index, n, encoding, data) in rows {
+            let values = codec::decode(&encoding, &data, n as usize)?;
+            decoded.entry(channel).or_default().push((index, values));
+        }
+        // Per chunk, the sample range inside the window (from `t`).
+        let ranges: BTreeMap<i64, (usize, usize)> = match decoded.get("t") {
+            Some(t_chunks) if windowed => t_chunks
+                .iter()
+                .map(|(i, t)| {
+                    let a = t.partition_point(|&x| x < lo);
+                    let b = t.partition_point(|&x| x < hi);
+                    (*i, (a, b.max(a)))
+                })
+                .collect(),
+            _ => BTreeMap::new(),
+        };
+        for c in &wanted {
+            let Some(chunks) = decoded.get(*c) else {
+                continue;
+            };
+            let col = out.get_mut(*c).expect("every wanted channel has a column");
+            for (index, values) in chunks {
+                match ranges.get(index) {
+                    Some(&(a, b)) if windowed => col.extend_from_slice(&values[a..b]),
+                    _ if windowed => {
+                        return Err(StoreError::Corrupt(format!(
+                            "run {run_id}: chunk {index} of {c} has no t chunk"
+                        )));
+                    }
+                    _ => col.extend_from_slice(values),
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Total bytes of stored series BLOBs of a run (what the chunks cost on disk, before page
+    /// overhead).
+    pub async fn series_bytes(&self, run_id: RunId) -> Result<u64, StoreError> {
+        let n: Option<i64> =
+            sqlx::query_scalar("SELECT sum(length(data)) FROM series_chunks WHERE run_id = ?1")
+                .bind(run_id)
+                .fetch_one(&self.pool)
+                .await?;
+        Ok(n.unwrap_or(0) as u64)
+    }
+}
+
+pub(super) fn encode_series(series: &Series) -> Vec<EncodedChunk> {
+    let Some(t) = series.channel("t") else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for channel in CHANNELS {
+        let col = series.channel(channel).unwrap_or(&[]);
+        for (index, values) in col.chunks(CHUNK_SAMPLES).enumerate() {
+            let first = index * CHUNK_SAMPLES;
+            let ts = &t[first..first + values.len()];
+            let (encoding, data) = codec::encode(values);
+            out.push(EncodedChunk {
+                channel,
+                index,
+                first_sample: first,
+                n_samples: values.len(),
+                t_first: ts[0],
+                t_last: ts[ts.len() - 1],
+                encoding,
+                data,
+            });
+        }
+    }
+    out
+}

@@ -1,0 +1,320 @@
+//! Ids, statuses, rows and the store's error type.
+
+use super::*;
+
+pub type CampaignId = i64;
+pub type RunId = i64;
+
+/// Store failures, by what an API layer answers: [`NotFound`](Self::NotFound) 404,
+/// [`Invalid`](Self::Invalid) 400/409 (bad argument or a transition the row's state forbids),
+/// the rest 500.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{what} {id} not found")]
+    NotFound { what: &'static str, id: i64 },
+    #[error("{field}: {reason}")]
+    Invalid { field: String, reason: String },
+    #[error("database: {0}")]
+    Db(#[from] sqlx::Error),
+    #[error("migrations: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    /// Stored data that does not decode (a bug or a damaged file).
+    #[error("corrupt store: {0}")]
+    Corrupt(String),
+}
+
+impl From<serde_json::Error> for StoreError {
+    fn from(e: serde_json::Error) -> Self {
+        StoreError::Corrupt(format!("json: {e}"))
+    }
+}
+
+pub(super) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> StoreError {
+    StoreError::Invalid {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+macro_rules! status_enum {
+    ($(#[$m:meta])* $name:ident { $($variant:ident => $text:literal),* $(,)? }) => {
+        $(#[$m])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+        pub enum $name {
+            $(#[serde(rename = $text)] $variant,)*
+        }
+
+        impl $name {
+            pub const ALL: &'static [$name] = &[$($name::$variant),*];
+
+            pub fn as_str(self) -> &'static str {
+                match self {
+                    $($name::$variant => $text,)*
+                }
+            }
+        }
+
+        impl FromStr for $name {
+            type Err = StoreError;
+
+            fn from_str(s: &str) -> Result<Self, StoreError> {
+                match s {
+                    $($text => Ok($name::$variant),)*
+                    other => Err(invalid(
+                        "status",
+                        format!("unknown status {other:?}"),
+                    )),
+                }
+            }
+        }
+
+        impl std::fmt::Display for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    };
+}
+
+status_enum!(
+    /// Lifecycle of a campaign.
+    CampaignStatus {
+        Queued => "queued",
+        Running => "running",
+        Completed => "completed",
+        Cancelled => "cancelled",
+        Failed => "failed",
+    }
+);
+
+status_enum!(
+    /// Lifecycle of a run.
+    RunStatus {
+        Queued => "queued",
+        Running => "running",
+        Completed => "completed",
+        Interrupted => "interrupted",
+        LinkLost => "link_lost",
+        Error => "error",
+    }
+);
+
+impl CampaignStatus {
+    pub fn is_terminal(self) -> bool {
+        matches!(self, Self::Completed | Self::Cancelled | Self::Failed)
+    }
+}
+
+impl RunStatus {
+    pub fn is_terminal(self) -> bool {
+        !matches!(self, Self::Queued | Self::Running)
+    }
+}
+
+/// A campaign as stored, with its progress.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CampaignRow {
+    pub id: CampaignId,
+    pub name: String,
+    pub preset: Option<String>,
+    pub spec: Value,
+    pub seed: u64,
+    pub status: CampaignStatus,
+    pub created_at: String,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+    pub error: Option<String>,
+    /// Runs planned so far, runs in a terminal state, runs whose verdict is pass.
+    pub runs_total: u64,
+    pub runs_finished: u64,
+    pub runs_passed: u64,
+}
+
+/// Filters of [`Store::list_campaigns`]; `None` matches everything.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CampaignFilter {
+    pub status: Option<CampaignStatus>,
+    pub preset: Option<String>,
+    /// Matches a campaign with a run on this firmware: its name, its version, or `name version`.
+    pub firmware: Option<String>,
+}
+
+/// One page of a listing and the number of matches over all pages.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Page<T> {
+    pub items: Vec<T>,
+    pub total: u64,
+    pub page: u32,
+    pub per_page: u32,
+}
+
+/// Largest page [`Store::list_campaigns`] serves.
+pub const MAX_PER_PAGE: u32 = 500;
+
+/// A run about to be planned: which scenario at which sweep point, and the exact single-run
+/// spec and seed that replay it.
+#[derive(Debug, Clone, Copy)]
+pub struct NewRun<'a> {
+    pub campaign_id: CampaignId,
+    pub ordinal: u32,
+    pub label: &'a str,
+    pub sweep_values: &'a [(String, f64)],
+    pub run_spec: &'a CampaignSpec,
+    pub seed: u64,
+    pub link: &'a str,
+}
+
+/// The DUT of a run as its HelloAck named it.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct StoredFirmware {
+    pub name: String,
+    pub version: String,
+    pub capabilities: u32,
+    pub protocol_version: u8,
+}
+
+/// A run as stored; JSON columns parsed. `metrics`, `timing`, `realtime`, `faults`, `end` are
+/// `None` until the run finished with a result (`realtime` also for lockstep runs).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunRow {
+    pub id: RunId,
+    pub campaign_id: CampaignId,
+    pub ordinal: u32,
+    pub label: String,
+    pub sweep_values: Value,
+    pub status: RunStatus,
+    /// `Some(true)` pass, `Some(false)` fail, `None` no verdict (not finished, or errored).
+    pub passed: Option<bool>,
+    pub end: Option<Value>,
+    pub run_spec: Value,
+    pub seed: u64,
+    pub link: String,
+    pub firmware: Option<StoredFirmware>,
+    pub metrics: Option<Value>,
+    pub timing: Option<Value>,
+    pub realtime: Option<Value>,
+    pub faults: Option<Value>,
+    pub error: Option<String>,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+}
+
+#[derive(FromRow)]
+pub(super) struct CampaignRaw {
+    id: i64,
+    name: String,
+    preset: Option<String>,
+    spec: String,
+    seed: i64,
+    status: String,
+    created_at: String,
+    started_at: Option<String>,
+    finished_at: Option<String>,
+    error: Option<String>,
+    runs_total: i64,
+    runs_finished: i64,
+    runs_passed: i64,
+}
+
+impl CampaignRaw {
+    pub(super) fn into_row(self) -> Result<CampaignRow, StoreError> {
+        Ok(CampaignRow {
+            id: self.id,
+            name: self.name,
+            preset: self.preset,
+            spec: serde_json::from_str(&self.spec)?,
+            seed: self.seed as u64,
+            status: self
+                .status
+                .parse()
+                .map_err(|_| corrupt_status(&self.status))?,
+            created_at: self.created_at,
+            started_at: self.started_at,
+            finished_at: self.finished_at,
+            error: self.error,
+            runs_total: self.runs_total as u64,
+            runs_finished: self.runs_finished as u64,
+            runs_passed: self.runs_passed as u64,
+        })
+    }
+}
+
+#[derive(FromRow)]
+pub(super) struct RunRaw {
+    id: i64,
+    campaign_id: i64,
+    ordinal: i64,
+    label: String,
+    sweep_values: String,
+    status: String,
+    verdict: Option<String>,
+    end: Option<String>,
+    run_spec: String,
+    seed: i64,
+    link: String,
+    firmware_name: Option<String>,
+    firmware_version: Option<String>,
+    firmware_capabilities: Option<i64>,
+    protocol_version: Option<i64>,
+    metrics: Option<String>,
+    timing: Option<String>,
+    realtime: Option<String>,
+    faults: Option<String>,
+    error: Option<String>,
+    started_at: Option<String>,
+    finished_at: Option<String>,
+}
+
+pub(super) fn corrupt_status(s: &str) -> StoreError {
+    StoreError::Corrupt(format!("unknown status {s:?}"))
+}
+
+pub(super) fn json_opt(s: Option<String>) -> Result<Option<Value>, StoreError> {
+    Ok(match s {
+        Some(s) => Some(serde_json::from_str(&s)?),
+        None => None,
+    })
+}
+
+impl RunRaw {
+    pub(super) fn into_row(self) -> Result<RunRow, StoreError> {
+        let firmware = match (self.firmware_name, self.firmware_version) {
+            (Some(name), Some(version)) => Some(StoredFirmware {
+                name,
+                version,
+                capabilities: self.firmware_capabilities.unwrap_or(0) as u32,
+                protocol_version: self.protocol_version.unwrap_or(0) as u8,
+            }),
+            _ => None,
+        };
+        Ok(RunRow {
+            id: self.id,
+            campaign_id: self.campaign_id,
+            ordinal: self.ordinal as u32,
+            label: self.label,
+            sweep_values: serde_json::from_str(&self.sweep_values)?,
+            status: self
+                .status
+                .parse()
+                .map_err(|_| corrupt_status(&self.status))?,
+            passed: match self.verdict.as_deref() {
+                Some("pass") => Some(true),
+                Some("fail") => Some(false),
+                None => None,
+                Some(other) => return Err(StoreError::Corrupt(format!("verdict {other:?}"))),
+            },
+            end: json_opt(self.end)?,
+            run_spec: serde_json::from_str(&self.run_spec)?,
+            seed: self.seed as u64,
+            link: self.link,
+            firmware,
+            metrics: json_opt(self.metrics)?,
+            timing: json_opt(self.timing)?,
+            realtime: json_opt(self.realtime)?,
+            faults: json_opt(self.faults)?,
+            error: self.error,
+            started_at: self.started_at,
+            finished_at: self.finished_at,
+        })
+    }
+}
