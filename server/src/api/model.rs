@@ -5,7 +5,7 @@ use axum::{Json, Router, http::StatusCode, routing::get};
 use serde_json::{Value, json};
 use wiprig_plant_emulator::{Linearization, Params};
 
-pub fn router() -> Router {
+pub fn router() -> Router<super::AppState> {
     Router::new().route("/model", get(model))
 }
 

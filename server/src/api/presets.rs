@@ -1,0 +1,24 @@
+//! `GET /api/presets`: the built-in campaigns.
+
+use super::AppState;
+use crate::rig::presets::{PRESETS, preset_json};
+use axum::routing::get;
+use axum::{Json, Router};
+use serde_json::{Value, json};
+
+pub fn router() -> Router<AppState> {
+    Router::new().route("/presets", get(list))
+}
+
+async fn list() -> Json<Value> {
+    let items: Vec<Value> = PRESETS
+        .iter()
+        .map(|(name, about)| {
+            let spec: Value = preset_json(name)
+                .and_then(|t| serde_json::from_str(t).ok())
+                .unwrap_or(Value::Null);
+            json!({"name": name, "description": about, "spec": spec})
+        })
+        .collect();
+    Json(json!(items))
+}

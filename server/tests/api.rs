@@ -1,0 +1,283 @@
+//! The REST API against the real server binary on an ephemeral port with a temporary SQLite
+//! file: create a campaign, poll it to completion, read runs and series, refuse bad input with
+//! a 4xx naming the field, and read everything back after a restart.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Server {
+    child: Child,
+    addr: String,
+}
+
+impl Server {
+    fn start(db: &std::path::Path) -> Server {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
+            .args(["serve", "--bind", "127.0.0.1:0", "--db"])
+            .arg(db)
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn wiprig serve");
+        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+        let addr = loop {
+            let line = lines.next().expect("server output").unwrap();
+            if let Some(a) = line.split("http://").nth(1) {
+                break a.trim().to_string();
+            }
+        };
+        std::thread::spawn(move || for _ in lines {});
+        Server { child, addr }
+    }
+
+    fn request(&self, method: &str, path: &str, body: Option<&str>) -> (u16, String) {
+        let mut s = TcpStream::connect(&self.addr).unwrap();
+        let body = body.unwrap_or("");
+        write!(
+            s,
+            "{method} {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        )
+        .unwrap();
+        let mut raw = String::new();
+        s.read_to_string(&mut raw).unwrap();
+        let status = raw[9..12].parse().unwrap();
+        let body = raw
+            .split_once("\r\n\r\n")
+            .map(|(_, b)| b.to_string())
+            .unwrap_or_default();
+        (status, body)
+    }
+
+    fn json(&self, method: &str, path: &str, body: Option<&str>) -> (u16, serde_json::Value) {
+        let (status, body) = self.request(method, path, body);
+        (
+            status,
+            serde_json::from_str(&body).unwrap_or(serde_json::Value::Null),
+        )
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn temp_db(name: &str) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!("wiprig-api-{}-{name}.db", std::process::id()));
+    for ext in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{ext}", path.display()));
+    }
+    path
+}
+
+fn wait_done(server: &Server, id: i64) -> serde_json::Value {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let (status, v) = server.json("GET", &format!("/api/campaigns/{id}"), None);
+        assert_eq!(status, 200, "{v}");
+        if v["campaign"]["status"] == "completed" || v["campaign"]["status"] == "failed" {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "campaign did not finish: {v}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn a_preset_campaign_runs_is_stored_and_survives_a_restart() {
+    let db = temp_db("roundtrip");
+    let server = Server::start(&db);
+    let (status, presets) = server.json("GET", "/api/presets", None);
+    assert_eq!(status, 200);
+    assert!(
+        presets
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|p| p["name"] == "paper-b")
+    );
+
+    let (status, created) = server.json(
+        "POST",
+        "/api/campaigns",
+        Some(r#"{"preset": "paper-b", "link": "in-process"}"#),
+    );
+    assert_eq!(status, 202, "{created}");
+    let id = created["id"].as_i64().unwrap();
+    assert_eq!(created["location"], format!("/api/campaigns/{id}"));
+    let done = wait_done(&server, id);
+    assert_eq!(done["campaign"]["status"], "completed", "{done}");
+    let runs = done["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert!(runs.iter().all(|r| r["passed"] == true), "{runs:?}");
+
+    let on = runs.iter().find(|r| r["label"] == "hfmc-on").unwrap()["id"]
+        .as_i64()
+        .unwrap();
+    let (status, run) = server.json("GET", &format!("/api/runs/{on}"), None);
+    assert_eq!(status, 200);
+    let max_tilt = run["run"]["metrics"]["max_tilt_rad"].as_f64().unwrap();
+    assert!(max_tilt <= 0.35);
+    assert_eq!(run["run"]["firmware"]["name"], "wiprig-rs");
+    assert_eq!(run["criteria"].as_array().unwrap().len(), 4);
+
+    // Decimated series keep the peak: the max of the decimated theta is the true max tilt.
+    let (status, series) = server.json(
+        "GET",
+        &format!("/api/runs/{on}/series?channels=theta,phi&max_points=500"),
+        None,
+    );
+    assert_eq!(status, 200, "{series}");
+    assert_eq!(series["samples"], 60_000);
+    let theta: Vec<f64> = series["channels"]["theta"]["v"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(theta.len() <= 500);
+    let peak = theta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(
+        (peak - max_tilt).abs() < 1e-12,
+        "peak {peak} vs max tilt {max_tilt}"
+    );
+    let (status, window) = server.json(
+        "GET",
+        &format!("/api/runs/{on}/series?channels=theta&from=1&to=2&max_points=100000"),
+        None,
+    );
+    assert_eq!(status, 200);
+    assert_eq!(window["samples"], 1000);
+
+    let (status, csv) = server.request("GET", &format!("/api/runs/{on}/series.csv"), None);
+    assert_eq!(status, 200);
+    assert_eq!(csv.lines().count(), 60_001);
+
+    // Restart on the same file: everything reads back.
+    drop(server);
+    let server = Server::start(&db);
+    let (status, again) = server.json("GET", &format!("/api/runs/{on}"), None);
+    assert_eq!(status, 200);
+    assert_eq!(again["run"]["metrics"], run["run"]["metrics"]);
+    let (status, list) = server.json("GET", "/api/campaigns?status=completed", None);
+    assert_eq!(status, 200);
+    assert_eq!(list["total"], 1, "{list}");
+}
+
+#[test]
+fn bad_requests_are_4xx_naming_the_field_and_the_server_stays_healthy() {
+    let server = Server::start(&temp_db("bad"));
+    let cases: &[(&str, &str, Option<&str>, u16, &str)] = &[
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"preset": "paper-z"}"#),
+            400,
+            "preset",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"preset": "paper-b", "spec": {}}"#),
+            400,
+            "body",
+        ),
+        ("POST", "/api/campaigns", Some(r#"{}"#), 400, "body"),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"preset": "paper-b", "colour": 1}"#),
+            400,
+            "body",
+        ),
+        ("POST", "/api/campaigns", Some("not json"), 400, "body"),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"preset": "paper-b", "link": "serial:/dev/ttyS0"}"#),
+            400,
+            "link",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"preset": "paper-b", "link": "carrier-pigeon"}"#),
+            400,
+            "link",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": -1}]}}"#),
+            400,
+            "scenarios[0].duration_s",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": 1, "criteria": [{"metric": "nope", "op": "<", "limit": 1}]}]}}"#,
+            ),
+            400,
+            "scenarios[0].criteria",
+        ),
+        ("GET", "/api/campaigns/abc", None, 400, "id"),
+        ("GET", "/api/campaigns/999999", None, 404, ""),
+        ("GET", "/api/campaigns?status=sleeping", None, 400, "status"),
+        ("GET", "/api/campaigns?page=0", None, 400, "page"),
+        (
+            "GET",
+            "/api/campaigns?per_page=100000",
+            None,
+            400,
+            "per_page",
+        ),
+        ("GET", "/api/runs/-x", None, 400, "id"),
+        ("GET", "/api/runs/424242", None, 404, ""),
+        (
+            "GET",
+            "/api/runs/1/series?channels=../../etc/passwd",
+            None,
+            400,
+            "channels",
+        ),
+        (
+            "GET",
+            "/api/runs/1/series?max_points=1",
+            None,
+            400,
+            "max_points",
+        ),
+        ("GET", "/api/runs/1/series?from=3&to=1", None, 400, "from"),
+        ("GET", "/api/runs/1/series?from=NaN", None, 400, "from"),
+        ("GET", "/api/runs/1/series?to=inf", None, 400, "to"),
+        ("GET", "/api/runs/1/series?bogus=1", None, 400, "query"),
+    ];
+    for (method, path, body, want, field) in cases {
+        let (status, v) = server.json(method, path, *body);
+        assert_eq!(status, *want, "{method} {path} {body:?}: {v}");
+        assert!(
+            v["error"]["message"].is_string(),
+            "{method} {path}: error body {v}"
+        );
+        if !field.is_empty() {
+            let got = v["error"]["field"].as_str().unwrap_or("");
+            assert!(
+                got.contains(field),
+                "{method} {path}: field `{got}`, wanted `{field}`"
+            );
+        }
+    }
+    let huge = format!(
+        r#"{{"preset": "paper-b", "pad": "{}"}}"#,
+        "x".repeat(2 << 20)
+    );
+    let (status, _) = server.request("POST", "/api/campaigns", Some(&huge));
+    assert_eq!(status, 413, "a 2 MB body is refused");
+    let (status, _) = server.json("GET", "/api/health", None);
+    assert_eq!(status, 200, "still healthy");
+}
