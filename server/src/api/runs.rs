@@ -112,7 +112,10 @@ async fn series(
     let channels = channels_of(q.channels.as_deref())?;
     for (name, v) in [("from", q.from), ("to", q.to)] {
         if v.is_some_and(|v| !v.is_finite()) {
-            return Err(ApiError::bad_request(name, "must be a finite time in seconds"));
+            return Err(ApiError::bad_request(
+                name,
+                "must be a finite time in seconds",
+            ));
         }
     }
     if let (Some(a), Some(b)) = (q.from, q.to)
