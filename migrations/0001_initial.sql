@@ -45,9 +45,10 @@ CREATE TABLE runs (
     -- The sweep point as a JSON array of [name, value] pairs ([] without a sweep).
     sweep_values    TEXT    NOT NULL DEFAULT '[]' CHECK (json_valid(sweep_values)),
     -- queued -> running -> completed | link_lost (data up to the loss kept) | error (no data:
-    -- the run could not be carried out) | interrupted (the server died mid-run; data so far kept).
+    -- the run could not be carried out) | interrupted (the server died mid-run; data so far kept)
+    -- | cancelled (its campaign was cancelled before it started).
     status          TEXT    NOT NULL DEFAULT 'queued'
-                    CHECK (status IN ('queued', 'running', 'completed', 'interrupted', 'link_lost', 'error')),
+                    CHECK (status IN ('queued', 'running', 'completed', 'interrupted', 'link_lost', 'error', 'cancelled')),
     -- All criteria passed or not; NULL until the run finished with a result.
     verdict         TEXT    CHECK (verdict IN ('pass', 'fail')),
     -- RunEnd as JSON ({"status": "completed"} or {"status": "link_lost", "at_s", "message"}).

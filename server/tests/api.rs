@@ -281,3 +281,48 @@ fn bad_requests_are_4xx_naming_the_field_and_the_server_stays_healthy() {
     let (status, _) = server.json("GET", "/api/health", None);
     assert_eq!(status, 200, "still healthy");
 }
+
+#[test]
+fn a_cancelled_campaign_starts_no_further_run_and_keeps_finished_ones() {
+    let server = Server::start(&temp_db("cancel"));
+    // 24 runs of 10 s simulated each: long enough to cancel while most are still queued.
+    let spec = r#"{"spec": {"name": "long", "link": "in-process",
+        "scenarios": [{"name": "stand", "duration_s": 10.0}],
+        "sweep": {"cartesian": {"seed": [1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,17,18,19,20,21,22,23,24]}}}}"#;
+    let (status, created) = server.json("POST", "/api/campaigns", Some(spec));
+    assert_eq!(status, 202, "{created}");
+    let id = created["id"].as_i64().unwrap();
+    let (status, reply) = server.json("POST", &format!("/api/campaigns/{id}/cancel"), None);
+    assert_eq!(status, 202, "{reply}");
+    let done = wait_done_or_cancelled(&server, id);
+    assert_eq!(done["campaign"]["status"], "cancelled", "{done}");
+    let runs = done["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 24);
+    let count = |s: &str| runs.iter().filter(|r| r["status"] == s).count();
+    assert!(count("cancelled") > 0, "{runs:?}");
+    assert_eq!(
+        count("queued") + count("running"),
+        0,
+        "nothing left pending: {runs:?}"
+    );
+    assert_eq!(count("cancelled") + count("completed"), 24);
+    // Cancelling again is a conflict; an unknown campaign is 404.
+    let (status, v) = server.json("POST", &format!("/api/campaigns/{id}/cancel"), None);
+    assert_eq!(status, 409, "{v}");
+    let (status, _) = server.json("POST", "/api/campaigns/999999/cancel", None);
+    assert_eq!(status, 404);
+}
+
+fn wait_done_or_cancelled(server: &Server, id: i64) -> serde_json::Value {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let (_, v) = server.json("GET", &format!("/api/campaigns/{id}"), None);
+        if ["completed", "failed", "cancelled"]
+            .contains(&v["campaign"]["status"].as_str().unwrap_or(""))
+        {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "campaign did not end: {v}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}

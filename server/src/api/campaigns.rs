@@ -7,7 +7,7 @@ use crate::rig::link::LinkKind;
 use crate::rig::presets;
 use crate::rig::spec::CampaignSpec;
 use crate::rig::sweep;
-use crate::store::{CampaignFilter, CampaignId, CampaignStatus, NewRun, Store};
+use crate::store::{CampaignFilter, CampaignId, CampaignStatus, NewRun};
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
@@ -20,6 +20,7 @@ pub fn router() -> Router<AppState> {
     Router::new()
         .route("/campaigns", get(list).post(create))
         .route("/campaigns/{id}", get(get_one))
+        .route("/campaigns/{id}/cancel", axum::routing::post(cancel))
 }
 
 /// A request body: a preset by name, or a full spec, optionally with a link override.
@@ -113,10 +114,9 @@ async fn create(
         };
         run_ids.push(state.store.create_run(run).await?);
     }
-    let store = state.store.clone();
     let workers = campaign::max_workers(&spec);
     tokio::spawn(execute(
-        store,
+        state.clone(),
         id,
         run_ids.into_iter().zip(singles).collect(),
         workers,
@@ -130,20 +130,28 @@ async fn create(
 }
 
 /// Runs a campaign's runs on blocking threads (the loops are synchronous) and stores each
-/// result as it completes.
-async fn execute(store: Store, id: CampaignId, runs: Vec<(i64, CampaignSpec)>, workers: usize) {
+/// result as it completes; stops starting runs once the campaign is cancelled.
+async fn execute(state: AppState, id: CampaignId, runs: Vec<(i64, CampaignSpec)>, workers: usize) {
+    let store = state.store.clone();
     let _ = store
         .set_campaign_status(id, CampaignStatus::Running, None)
         .await;
     let runs = std::sync::Arc::new(std::sync::Mutex::new(runs.into_iter()));
     let mut tasks = Vec::new();
     for _ in 0..workers.max(1) {
-        let (store, runs) = (store.clone(), runs.clone());
+        let (state, runs) = (state.clone(), runs.clone());
         tasks.push(tokio::spawn(async move {
+            let store = &state.store;
             loop {
+                if state.cancelled(id) {
+                    break;
+                }
                 let next = runs.lock().map(|mut it| it.next()).unwrap_or(None);
                 let Some((run_id, single)) = next else { break };
-                let _ = store.mark_run_running(run_id).await;
+                // Fails when the run was cancelled meanwhile: skip it.
+                if store.mark_run_running(run_id).await.is_err() {
+                    continue;
+                }
                 let result =
                     tokio::task::spawn_blocking(move || campaign::run_scenario(&single, 0)).await;
                 match result {
@@ -169,9 +177,50 @@ async fn execute(store: Store, id: CampaignId, runs: Vec<(i64, CampaignSpec)>, w
     for t in tasks {
         let _ = t.await;
     }
-    let _ = store
-        .set_campaign_status(id, CampaignStatus::Completed, None)
-        .await;
+    let end = if state.cancelled(id) {
+        CampaignStatus::Cancelled
+    } else {
+        CampaignStatus::Completed
+    };
+    if end == CampaignStatus::Cancelled {
+        let _ = store.cancel_queued_runs(id).await;
+    }
+    let _ = store.set_campaign_status(id, end, None).await;
+    if let Ok(mut c) = state.cancels.lock() {
+        c.remove(&id);
+    }
+}
+
+/// `POST /api/campaigns/{id}/cancel`: no further run starts; the runs in progress finish
+/// (a lockstep run takes well under a second) and are kept.
+async fn cancel(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<impl IntoResponse, ApiError> {
+    let id: CampaignId = id
+        .parse()
+        .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a campaign id")))?;
+    let campaign = state
+        .store
+        .get_campaign(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("campaign", id))?;
+    if campaign.status.is_terminal() {
+        return Err(ApiError {
+            status: StatusCode::CONFLICT,
+            code: "conflict",
+            message: format!("campaign {id} is already {}", campaign.status),
+            field: Some("status".into()),
+        });
+    }
+    if let Ok(mut c) = state.cancels.lock() {
+        c.insert(id);
+    }
+    let cancelled = state.store.cancel_queued_runs(id).await?;
+    Ok((
+        StatusCode::ACCEPTED,
+        Json(json!({"id": id, "status": "cancelling", "runs_cancelled": cancelled})),
+    ))
 }
 
 #[derive(Debug, Deserialize)]

@@ -21,6 +21,25 @@ use serde_json::{Value, json};
 #[derive(Clone)]
 pub struct AppState {
     pub store: Store,
+    /// Campaigns asked to stop: their runners start no further run.
+    pub cancels:
+        std::sync::Arc<std::sync::Mutex<std::collections::HashSet<crate::store::CampaignId>>>,
+}
+
+impl AppState {
+    pub fn new(store: Store) -> Self {
+        Self {
+            store,
+            cancels: Default::default(),
+        }
+    }
+
+    fn cancelled(&self, id: crate::store::CampaignId) -> bool {
+        self.cancels
+            .lock()
+            .map(|c| c.contains(&id))
+            .unwrap_or(false)
+    }
 }
 
 /// Largest request body accepted (a campaign spec with inline profiles fits easily).

@@ -28,9 +28,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {}", args.bind))?;
         eprintln!("wiprig: listening on http://{}", listener.local_addr()?);
-        let state = crate::api::AppState {
-            store: store.clone(),
-        };
+        let state = crate::api::AppState::new(store.clone());
         crate::api::serve(listener, state, shutdown_signal())
             .await
             .context("server failed")?;

@@ -156,6 +156,18 @@ impl Store {
         }
     }
 
+    /// Marks the campaign's runs that have not started as cancelled; returns how many.
+    pub async fn cancel_queued_runs(&self, campaign_id: CampaignId) -> Result<u64, StoreError> {
+        let done = sqlx::query(sqlf!(
+            "UPDATE runs SET status = 'cancelled', finished_at = {NOW} \
+             WHERE campaign_id = ?1 AND status = 'queued'"
+        ))
+        .bind(campaign_id)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected())
+    }
+
     pub async fn get_campaign(&self, id: CampaignId) -> Result<Option<CampaignRow>, StoreError> {
         sqlx::query_as::<_, CampaignRaw>(sqlf!("{CAMPAIGN_SELECT} WHERE c.id = ?1"))
             .bind(id)

@@ -96,6 +96,7 @@ status_enum!(
         Interrupted => "interrupted",
         LinkLost => "link_lost",
         Error => "error",
+        Cancelled => "cancelled",
     }
 );
 
