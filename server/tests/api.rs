@@ -326,3 +326,31 @@ fn wait_done_or_cancelled(server: &Server, id: i64) -> serde_json::Value {
         std::thread::sleep(Duration::from_millis(100));
     }
 }
+
+#[test]
+fn a_rerun_replays_the_campaign_bit_for_bit_on_a_simulated_link() {
+    let server = Server::start(&temp_db("rerun"));
+    let spec = r#"{"spec": {"name": "short", "link": "wire", "seed": 9,
+        "scenarios": [{"name": "push", "duration_s": 3.0,
+          "disturbance": [{"type": "half_sine", "start_s": 0.5, "duration_s": 1.0, "peak_n": 30}]}]}}"#;
+    let (status, first) = server.json("POST", "/api/campaigns", Some(spec));
+    assert_eq!(status, 202);
+    let a = first["id"].as_i64().unwrap();
+    wait_done_or_cancelled(&server, a);
+    let (status, second) = server.json("POST", &format!("/api/campaigns/{a}/rerun"), None);
+    assert_eq!(status, 202, "{second}");
+    let b = second["id"].as_i64().unwrap();
+    assert_ne!(a, b);
+    let done = wait_done_or_cancelled(&server, b);
+    assert_eq!(done["campaign"]["status"], "completed");
+    let run_of = |id: i64| {
+        let (_, c) = server.json("GET", &format!("/api/campaigns/{id}"), None);
+        let run = c["runs"][0]["id"].as_i64().unwrap();
+        server.json("GET", &format!("/api/runs/{run}"), None).1
+    };
+    let (ra, rb) = (run_of(a), run_of(b));
+    assert_eq!(ra["run"]["metrics"], rb["run"]["metrics"]);
+    assert_eq!(ra["run"]["seed"], rb["run"]["seed"]);
+    let (status, _) = server.json("POST", "/api/campaigns/31337/rerun", None);
+    assert_eq!(status, 404);
+}

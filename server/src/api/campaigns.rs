@@ -21,6 +21,7 @@ pub fn router() -> Router<AppState> {
         .route("/campaigns", get(list).post(create))
         .route("/campaigns/{id}", get(get_one))
         .route("/campaigns/{id}/cancel", axum::routing::post(cancel))
+        .route("/campaigns/{id}/rerun", axum::routing::post(rerun))
 }
 
 /// A request body: a preset by name, or a full spec, optionally with a link override.
@@ -72,6 +73,17 @@ async fn create(
             .parse()
             .map_err(|e: String| ApiError::bad_request("link", e))?;
     }
+    let preset = req.preset.clone();
+    start(&state, spec, preset.as_deref()).await
+}
+
+/// Validates, plans and stores a campaign, then runs it in the background: 202 with its
+/// location. Shared by create and rerun.
+async fn start(
+    state: &AppState,
+    spec: CampaignSpec,
+    preset: Option<&str>,
+) -> Result<(StatusCode, [(header::HeaderName, String); 1], Json<Value>), ApiError> {
     if matches!(spec.link, LinkKind::Serial { .. }) {
         // A request must never open an arbitrary device path.
         return Err(ApiError::bad_request(
@@ -96,10 +108,7 @@ async fn create(
         .iter()
         .map(|p| sweep::apply(&spec, p))
         .collect::<Result<Vec<_>, _>>()?;
-    let id = state
-        .store
-        .create_campaign(&spec, req.preset.as_deref())
-        .await?;
+    let id = state.store.create_campaign(&spec, preset).await?;
     let mut run_ids = Vec::with_capacity(plans.len());
     for (i, (plan, single)) in plans.iter().zip(&singles).enumerate() {
         let link = single.link.to_string();
@@ -127,6 +136,24 @@ async fn create(
         [(header::LOCATION, location.clone())],
         Json(json!({"id": id, "location": location})),
     ))
+}
+
+/// `POST /api/campaigns/{id}/rerun`: the same spec and seeds again, as a new campaign (a replay:
+/// on the simulated links the runs are bit-identical; on others, a comparison).
+async fn rerun(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<impl IntoResponse, ApiError> {
+    let id: CampaignId = id
+        .parse()
+        .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a campaign id")))?;
+    let campaign = state
+        .store
+        .get_campaign(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("campaign", id))?;
+    let spec = CampaignSpec::from_json(&campaign.spec.to_string())?;
+    start(&state, spec, campaign.preset.as_deref()).await
 }
 
 /// Runs a campaign's runs on blocking threads (the loops are synchronous) and stores each
