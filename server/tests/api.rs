@@ -153,6 +153,23 @@ fn a_preset_campaign_runs_is_stored_and_survives_a_restart() {
     assert_eq!(status, 200);
     assert_eq!(window["samples"], 1000);
 
+    // HFMC on vs off: the tilt got better, and /compare says so.
+    let off = runs.iter().find(|r| r["label"] == "hfmc-off").unwrap()["id"]
+        .as_i64()
+        .unwrap();
+    let (status, cmp) = server.json("GET", &format!("/api/compare?a=run:{off}&b=run:{on}"), None);
+    assert_eq!(status, 200, "{cmp}");
+    let change = |name: &str| {
+        cmp["pairs"][0]["metrics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["metric"] == name)
+            .unwrap()["change"]
+            .clone()
+    };
+    assert_eq!(change("max_tilt_rad"), "improvement");
+    assert_eq!(change("tilt_bound_held"), "improvement");
     let (status, csv) = server.request("GET", &format!("/api/runs/{on}/series.csv"), None);
     assert_eq!(status, 200);
     assert_eq!(csv.lines().count(), 60_001);
@@ -352,5 +369,34 @@ fn a_rerun_replays_the_campaign_bit_for_bit_on_a_simulated_link() {
     assert_eq!(ra["run"]["metrics"], rb["run"]["metrics"]);
     assert_eq!(ra["run"]["seed"], rb["run"]["seed"]);
     let (status, _) = server.json("POST", "/api/campaigns/31337/rerun", None);
+    assert_eq!(status, 404);
+    // The replay compares equal, metric by metric.
+    let (status, cmp) = server.json(
+        "GET",
+        &format!("/api/compare?a=campaign:{a}&b=campaign:{b}"),
+        None,
+    );
+    assert_eq!(status, 200, "{cmp}");
+    assert_eq!(
+        (cmp["regressions"].as_u64(), cmp["improvements"].as_u64()),
+        (Some(0), Some(0)),
+        "{cmp}"
+    );
+    let metrics = cmp["pairs"][0]["metrics"].as_array().unwrap();
+    assert!(metrics.len() > 10 && metrics.iter().all(|m| m["change"] == "same"));
+    for (query, field) in [
+        ("a=foo&b=run:1", "a"),
+        ("a=run:1&b=campaign:x", "b"),
+        ("a=run:1", "query"),
+        ("a=run:1&b=run:2&tolerance=-1", "tolerance"),
+    ] {
+        let (status, v) = server.json("GET", &format!("/api/compare?{query}"), None);
+        assert_eq!(status, 400, "{query}: {v}");
+        assert!(
+            v["error"]["field"].as_str().unwrap_or("").contains(field),
+            "{query}: {v}"
+        );
+    }
+    let (status, _) = server.json("GET", "/api/compare?a=run:77777&b=run:1", None);
     assert_eq!(status, 404);
 }

@@ -4,6 +4,7 @@
 //! the dashboard join it in the next issues.
 
 mod campaigns;
+mod compare;
 mod error;
 mod model;
 mod presets;
@@ -52,7 +53,8 @@ pub fn router(state: AppState) -> Router {
         .merge(model::router())
         .merge(presets::router())
         .merge(campaigns::router())
-        .merge(runs::router());
+        .merge(runs::router())
+        .merge(compare::router());
     Router::new()
         .nest("/api", api)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))

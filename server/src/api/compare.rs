@@ -1,0 +1,166 @@
+//! `GET /api/compare?a=run:ID|campaign:ID&b=...`: metric-by-metric differences between two runs,
+//! or between two campaigns run by run (matched by label), each marked as a regression or an
+//! improvement where the metric has a better direction. What a CI job asks of two firmware
+//! builds.
+
+use super::{ApiError, AppState};
+use crate::store::RunId;
+use axum::extract::{Query, State};
+use axum::routing::get;
+use axum::{Json, Router};
+use serde::Deserialize;
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+
+pub fn router() -> Router<AppState> {
+    Router::new().route("/compare", get(compare))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CompareQuery {
+    a: String,
+    b: String,
+    /// Relative change below which a difference is reported as "same" (default 1e-9).
+    tolerance: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    Run(i64),
+    Campaign(i64),
+}
+
+fn parse_side(field: &str, s: &str) -> Result<Side, ApiError> {
+    let bad = || ApiError::bad_request(field, format!("`{s}` is neither run:ID nor campaign:ID"));
+    let (kind, id) = s.split_once(':').ok_or_else(bad)?;
+    let id: i64 = id.parse().map_err(|_| bad())?;
+    match kind {
+        "run" => Ok(Side::Run(id)),
+        "campaign" => Ok(Side::Campaign(id)),
+        _ => Err(bad()),
+    }
+}
+
+/// Which way is better for a metric: -1 lower, +1 higher, 0 neither (a wheel travel, say).
+fn better(name: &str) -> i8 {
+    if name == "tilt_bound_held" {
+        return 1;
+    }
+    let lower = [
+        "error",
+        "max_tilt",
+        "fell",
+        "saturation",
+        "max_abs_voltage",
+        "jitter",
+        "overruns",
+        "rtt",
+        "frames_lost",
+        "crc_errors",
+        "late_replies",
+        "lag",
+        "step_td",
+    ];
+    if lower.iter().any(|k| name.contains(k)) {
+        -1
+    } else {
+        0
+    }
+}
+
+fn diff(
+    a: &BTreeMap<String, f64>,
+    b: &BTreeMap<String, f64>,
+    tol: f64,
+) -> (Vec<Value>, usize, usize) {
+    let (mut rows, mut regressions, mut improvements) = (Vec::new(), 0, 0);
+    for (name, va) in a {
+        let Some(vb) = b.get(name) else { continue };
+        let delta = vb - va;
+        let scale = va.abs().max(vb.abs()).max(1e-300);
+        let change = if delta.abs() <= tol * scale {
+            "same"
+        } else {
+            match (better(name), delta > 0.0) {
+                (0, _) => "changed",
+                (1, true) | (-1, false) => "improvement",
+                _ => "regression",
+            }
+        };
+        regressions += usize::from(change == "regression");
+        improvements += usize::from(change == "improvement");
+        rows.push(json!({"metric": name, "a": va, "b": vb, "delta": delta, "change": change}));
+    }
+    (rows, regressions, improvements)
+}
+
+async fn runs_of(state: &AppState, side: Side) -> Result<Vec<(String, RunId)>, ApiError> {
+    match side {
+        Side::Run(id) => {
+            let run = state
+                .store
+                .get_run(id)
+                .await?
+                .ok_or_else(|| ApiError::not_found("run", id))?;
+            Ok(vec![(run.label, id)])
+        }
+        Side::Campaign(id) => {
+            state
+                .store
+                .get_campaign(id)
+                .await?
+                .ok_or_else(|| ApiError::not_found("campaign", id))?;
+            Ok(state
+                .store
+                .list_runs(id)
+                .await?
+                .into_iter()
+                .map(|r| (r.label, r.id))
+                .collect())
+        }
+    }
+}
+
+async fn compare(
+    State(state): State<AppState>,
+    query: Result<Query<CompareQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let Query(q) = query.map_err(|e| ApiError::bad_request("query", e.body_text()))?;
+    let (a, b) = (parse_side("a", &q.a)?, parse_side("b", &q.b)?);
+    let tol = q.tolerance.unwrap_or(1e-9);
+    if !(tol.is_finite() && tol >= 0.0) {
+        return Err(ApiError::bad_request(
+            "tolerance",
+            "must be a finite number >= 0",
+        ));
+    }
+    let (runs_a, runs_b) = (runs_of(&state, a).await?, runs_of(&state, b).await?);
+    // Two single runs compare directly; campaigns pair their runs by label.
+    let pairs: Vec<(String, RunId, RunId)> = match (a, b) {
+        (Side::Run(_), Side::Run(_)) => vec![(runs_a[0].0.clone(), runs_a[0].1, runs_b[0].1)],
+        _ => runs_a
+            .iter()
+            .filter_map(|(label, ra)| {
+                runs_b
+                    .iter()
+                    .find(|(l, _)| l == label)
+                    .map(|(_, rb)| (label.clone(), *ra, *rb))
+            })
+            .collect(),
+    };
+    let (mut out, mut total_reg, mut total_imp) = (Vec::new(), 0, 0);
+    for (label, ra, rb) in pairs {
+        let (ma, mb) = (
+            state.store.run_metrics(ra).await?,
+            state.store.run_metrics(rb).await?,
+        );
+        let (rows, reg, imp) = diff(&ma, &mb, tol);
+        total_reg += reg;
+        total_imp += imp;
+        out.push(json!({"label": label, "a": ra, "b": rb, "regressions": reg, "improvements": imp, "metrics": rows}));
+    }
+    Ok(Json(
+        json!({"a": q.a, "b": q.b, "regressions": total_reg, "improvements": total_imp, "pairs": out}),
+    ))
+}
