@@ -273,6 +273,208 @@ fn bad_requests_are_4xx_naming_the_field_and_the_server_stays_healthy() {
         ("GET", "/api/runs/1/series?from=NaN", None, 400, "from"),
         ("GET", "/api/runs/1/series?to=inf", None, 400, "to"),
         ("GET", "/api/runs/1/series?bogus=1", None, 400, "query"),
+        (
+            "GET",
+            "/api/runs/1/series?max_points=abc",
+            None,
+            400,
+            "query",
+        ),
+        ("GET", "/api/runs/1/series?from=abc", None, 400, "query"),
+        ("GET", "/api/runs/99999999999999999999999", None, 400, "id"),
+        ("GET", "/api/campaigns/1.5", None, 400, "id"),
+        ("GET", "/api/campaigns?page=-1", None, 400, "query"),
+        ("GET", "/api/campaigns?per_page=x", None, 400, "query"),
+        ("GET", "/api/campaigns?colour=red", None, 400, "query"),
+        ("POST", "/api/campaigns/abc/cancel", None, 400, "id"),
+        ("POST", "/api/campaigns/abc/rerun", None, 400, "id"),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"preset": 5}"#),
+            400,
+            "body",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"preset": null, "spec": null}"#),
+            400,
+            "body",
+        ),
+        ("POST", "/api/campaigns", Some(r#"[]"#), 400, "body"),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"spec": 42}"#),
+            400,
+            "campaign",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"spec": {"name": "", "scenarios": [{"name": "s", "duration_s": 1}]}}"#),
+            400,
+            "name",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"spec": {"name": "x", "scenarios": []}}"#),
+            400,
+            "scenarios",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": "long"}]}}"#),
+            400,
+            "scenarios[0].duration_s",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "timing": {"rate_hz": 0}, "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "timing.rate_hz",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "timing": {"mode": "warp"}, "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "timing.mode",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "link": "serial:/etc/passwd@9600", "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "link",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "plant": {"params": {"base": "reference", "M": -1}}, "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "plant.params",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "plant": {"params": {"base": "reference", "Mass": 1}}, "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "plant.params",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "plant": {"substeps": 0}, "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "plant.substeps",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "plant": {"sensors": {"gyro": {"bits": 40}}}, "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "plant",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "controller": {"observer": "psychic"}, "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "controller.observer",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "controller": {"dead_zone_n": [15, 5]}, "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "controller.dead_zone_n",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": 1, "x0": [0, 0, "a", 0]}]}}"#,
+            ),
+            400,
+            "scenarios[0].x0",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": 1, "tilt_limit_deg": 95}]}}"#,
+            ),
+            400,
+            "scenarios[0].tilt_limit_deg",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": 1, "disturbance": [{"type": "step", "start_s": -1, "force_n": 1}]}]}}"#,
+            ),
+            400,
+            "scenarios[0].disturbance",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": 1, "disturbance": [{"type": "profile", "csv": "../../etc/passwd"}]}]}}"#,
+            ),
+            400,
+            "scenarios[0].disturbance",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": 1, "push_scale": -2}]}}"#,
+            ),
+            400,
+            "scenarios[0].push_scale",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": 1}], "sweep": {"cartesian": {"seed": [1.5]}}}}"#,
+            ),
+            400,
+            "sweep.seed",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "scenarios": [{"name": "s", "duration_s": 1}], "sweep": {"monte_carlo": {"runs": 5000, "ranges": {"push_scale": [0, 1]}}}}}"#,
+            ),
+            400,
+            "sweep",
+        ),
     ];
     for (method, path, body, want, field) in cases {
         let (status, v) = server.json(method, path, *body);
