@@ -602,3 +602,80 @@ fn a_rerun_replays_the_campaign_bit_for_bit_on_a_simulated_link() {
     let (status, _) = server.json("GET", "/api/compare?a=run:77777&b=run:1", None);
     assert_eq!(status, 404);
 }
+
+#[test]
+fn kill_9_mid_campaign_then_restart_marks_the_interrupted_run_and_keeps_finished_ones() {
+    let db = temp_db("crash");
+    let mut server = Server::start(&db);
+    let spec = r#"{"spec": {"name": "crash", "link": "in-process",
+        "scenarios": [{"name": "stand", "duration_s": 20.0}],
+        "sweep": {"cartesian": {"seed": [1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16]}}}}"#;
+    let (status, created) = server.json("POST", "/api/campaigns", Some(spec));
+    assert_eq!(status, 202);
+    let id = created["id"].as_i64().unwrap();
+    // Wait until some runs are finished and some still running, then SIGKILL.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let before = loop {
+        let (_, v) = server.json("GET", &format!("/api/campaigns/{id}"), None);
+        let runs = v["runs"].as_array().cloned().unwrap_or_default();
+        let done = runs.iter().filter(|r| r["status"] == "completed").count();
+        let running = runs.iter().filter(|r| r["status"] == "running").count();
+        if done >= 1 && running >= 1 {
+            break v;
+        }
+        assert!(
+            Instant::now() < deadline && v["campaign"]["status"] != "completed",
+            "no mid-campaign moment: {v}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    server.child.kill().unwrap(); // SIGKILL: no shutdown path runs
+    server.child.wait().unwrap();
+    drop(server);
+
+    let server = Server::start(&db);
+    let (_, after) = server.json("GET", &format!("/api/campaigns/{id}"), None);
+    assert_eq!(after["campaign"]["status"], "failed", "{after}");
+    assert_eq!(after["campaign"]["error"], "interrupted");
+    let runs = after["runs"].as_array().unwrap();
+    assert!(
+        runs.iter().any(|r| r["status"] == "interrupted"),
+        "{runs:?}"
+    );
+    assert!(runs.iter().all(|r| r["status"] != "running"));
+    // Every run that had completed before the kill is intact.
+    for r in before["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["status"] == "completed")
+    {
+        let run = r["id"].as_i64().unwrap();
+        let (status, v) = server.json("GET", &format!("/api/runs/{run}"), None);
+        assert_eq!(status, 200);
+        assert_eq!(v["run"]["status"], "completed");
+        assert!(v["run"]["metrics"]["max_tilt_rad"].is_number());
+        let (status, s) = server.json(
+            "GET",
+            &format!("/api/runs/{run}/series?channels=theta&max_points=100"),
+            None,
+        );
+        assert_eq!(status, 200);
+        assert_eq!(s["samples"], 20_000);
+    }
+    drop(server);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let store = wiprig_server::store::Store::open(db.to_str().unwrap())
+            .await
+            .unwrap();
+        store
+            .integrity_check()
+            .await
+            .expect("PRAGMA integrity_check ok");
+        store.close().await;
+    });
+}
