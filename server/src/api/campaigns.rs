@@ -138,20 +138,25 @@ async fn start(
     ))
 }
 
+/// The campaign a path names: 400 for an id that is not a number, 404 for an unknown one.
+async fn campaign_by_id(state: &AppState, id: &str) -> Result<crate::store::CampaignRow, ApiError> {
+    let id: CampaignId = id
+        .parse()
+        .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a campaign id")))?;
+    state
+        .store
+        .get_campaign(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("campaign", id))
+}
+
 /// `POST /api/campaigns/{id}/rerun`: the same spec and seeds again, as a new campaign (a replay:
 /// on the simulated links the runs are bit-identical; on others, a comparison).
 async fn rerun(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let id: CampaignId = id
-        .parse()
-        .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a campaign id")))?;
-    let campaign = state
-        .store
-        .get_campaign(id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("campaign", id))?;
+    let campaign = campaign_by_id(&state, &id).await?;
     let spec = CampaignSpec::from_json(&campaign.spec.to_string())?;
     start(&state, spec, campaign.preset.as_deref()).await
 }
@@ -224,14 +229,8 @@ async fn cancel(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let id: CampaignId = id
-        .parse()
-        .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a campaign id")))?;
-    let campaign = state
-        .store
-        .get_campaign(id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("campaign", id))?;
+    let campaign = campaign_by_id(&state, &id).await?;
+    let id = campaign.id;
     if campaign.status.is_terminal() {
         return Err(ApiError {
             status: StatusCode::CONFLICT,
@@ -300,14 +299,8 @@ async fn get_one(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
-    let id: CampaignId = id
-        .parse()
-        .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a campaign id")))?;
-    let campaign = state
-        .store
-        .get_campaign(id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("campaign", id))?;
+    let campaign = campaign_by_id(&state, &id).await?;
+    let id = campaign.id;
     let runs = state.store.list_runs(id).await?;
     let runs: Vec<Value> = runs
         .iter()
