@@ -643,6 +643,10 @@ fn kill_9_mid_campaign_then_restart_marks_the_interrupted_run_and_keeps_finished
         "{runs:?}"
     );
     assert!(runs.iter().all(|r| r["status"] != "running"));
+    assert!(
+        runs.iter().all(|r| r["status"] != "queued"),
+        "no run waits forever: {runs:?}"
+    );
     // Every run that had completed before the kill is intact.
     for r in before["runs"]
         .as_array()

@@ -370,13 +370,19 @@ async fn recovery_marks_runs_left_running_and_never_touches_finished_ones() {
     assert_eq!(store.recover_interrupted().await.unwrap(), 0, "idempotent");
     let runs = store.list_runs(cid).await.unwrap();
     let statuses: Vec<RunStatus> = runs.iter().map(|r| r.status).collect();
+    // Nothing resumes a crashed campaign: its never-started runs are cancelled, not left
+    // waiting forever.
     assert_eq!(
         statuses,
         [
             RunStatus::Completed,
             RunStatus::Interrupted,
-            RunStatus::Queued
+            RunStatus::Cancelled
         ]
+    );
+    assert_eq!(
+        runs[2].error.as_deref(),
+        Some("interrupted before it started")
     );
     assert_eq!(runs[1].error.as_deref(), Some("interrupted"));
     assert!(runs[1].finished_at.is_some());

@@ -545,6 +545,16 @@ impl Store {
         ))
         .execute(&mut *tx)
         .await?;
+        // Nothing resumes a crashed campaign, so its runs that never started would wait forever:
+        // say what happened to them.
+        sqlx::query(sqlf!(
+            "UPDATE runs SET status = 'cancelled', error = 'interrupted before it started', \
+               finished_at = {NOW} \
+             WHERE status = 'queued' AND campaign_id IN \
+               (SELECT id FROM campaigns WHERE status = 'failed' AND error = 'interrupted')"
+        ))
+        .execute(&mut *tx)
+        .await?;
         tx.commit().await?;
         Ok(runs.rows_affected())
     }
