@@ -163,14 +163,7 @@ async fn series_csv(
         .await?
         .ok_or_else(|| ApiError::not_found("run", id))?;
     let data = state.store.read_series(id, &CHANNELS, None, None).await?;
-    let n = data.get("t").map_or(0, Vec::len);
-    let mut csv = CHANNELS.join(",");
-    csv.push('\n');
     let columns: Vec<&[f64]> = CHANNELS.iter().map(|c| data[*c].as_slice()).collect();
-    for k in 0..n {
-        let row: Vec<String> = columns.iter().map(|col| col[k].to_string()).collect();
-        csv.push_str(&row.join(","));
-        csv.push('\n');
-    }
+    let csv = crate::rig::series::csv_of(&columns);
     Ok(([(header::CONTENT_TYPE, "text/csv")], csv))
 }

@@ -63,17 +63,26 @@ impl Series {
 
     /// CSV with a header row, full rate.
     pub fn to_csv(&self) -> String {
-        let mut out = CHANNELS.join(",");
-        out.push('\n');
-        for k in 0..self.len() {
-            for (i, col) in self.columns.iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                out.push_str(&col[k].to_string());
-            }
-            out.push('\n');
-        }
-        out
+        let columns: Vec<&[f64]> = self.columns.iter().map(Vec::as_slice).collect();
+        csv_of(&columns)
     }
+}
+
+/// Full-rate CSV of the channels in [`CHANNELS`] order (a header row, then one sample per
+/// line): the one writer behind `wiprig run --csv-dir` and `GET /api/runs/{id}/series.csv`.
+/// Columns shorter than the first end the table early rather than panic.
+pub fn csv_of(columns: &[&[f64]]) -> String {
+    let mut out = CHANNELS.join(",");
+    out.push('\n');
+    let n = columns.iter().map(|c| c.len()).min().unwrap_or(0);
+    for k in 0..n {
+        for (i, col) in columns.iter().enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            out.push_str(&col[k].to_string());
+        }
+        out.push('\n');
+    }
+    out
 }
