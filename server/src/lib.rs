@@ -3,6 +3,8 @@
 
 pub mod api;
 pub mod cli;
+pub mod config;
 pub mod rig;
+pub mod runner;
 pub mod simulate;
 pub mod store;

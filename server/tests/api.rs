@@ -2,90 +2,11 @@
 //! file: create a campaign, poll it to completion, read runs and series, refuse bad input with
 //! a 4xx naming the field, and read everything back after a restart.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-struct Server {
-    child: Child,
-    addr: String,
-}
+mod common;
 
-impl Server {
-    fn start(db: &std::path::Path) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-            .args(["serve", "--bind", "127.0.0.1:0", "--db"])
-            .arg(db)
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn wiprig serve");
-        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-        let addr = loop {
-            let line = lines.next().expect("server output").unwrap();
-            if let Some(a) = line.split("http://").nth(1) {
-                break a.trim().to_string();
-            }
-        };
-        std::thread::spawn(move || for _ in lines {});
-        Server { child, addr }
-    }
-
-    fn request(&self, method: &str, path: &str, body: Option<&str>) -> (u16, String) {
-        let mut s = TcpStream::connect(&self.addr).unwrap();
-        let body = body.unwrap_or("");
-        write!(
-            s,
-            "{method} {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
-            body.len()
-        )
-        .unwrap();
-        let mut raw = String::new();
-        s.read_to_string(&mut raw).unwrap();
-        let status = raw[9..12].parse().unwrap();
-        let body = raw
-            .split_once("\r\n\r\n")
-            .map(|(_, b)| b.to_string())
-            .unwrap_or_default();
-        (status, body)
-    }
-
-    fn json(&self, method: &str, path: &str, body: Option<&str>) -> (u16, serde_json::Value) {
-        let (status, body) = self.request(method, path, body);
-        (
-            status,
-            serde_json::from_str(&body).unwrap_or(serde_json::Value::Null),
-        )
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn temp_db(name: &str) -> std::path::PathBuf {
-    let path = std::env::temp_dir().join(format!("wiprig-api-{}-{name}.db", std::process::id()));
-    for ext in ["", "-wal", "-shm"] {
-        let _ = std::fs::remove_file(format!("{}{ext}", path.display()));
-    }
-    path
-}
-
-fn wait_done(server: &Server, id: i64) -> serde_json::Value {
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let (status, v) = server.json("GET", &format!("/api/campaigns/{id}"), None);
-        assert_eq!(status, 200, "{v}");
-        if v["campaign"]["status"] == "completed" || v["campaign"]["status"] == "failed" {
-            return v;
-        }
-        assert!(Instant::now() < deadline, "campaign did not finish: {v}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
+use common::{Server, temp_db, wait_done};
 
 #[test]
 fn a_preset_campaign_runs_is_stored_and_survives_a_restart() {

@@ -2,6 +2,7 @@
 //! Lockstep campaigns run on blocking worker threads; the HTTP side only reads the store.
 
 use super::{ApiError, AppState};
+use crate::config::{Limits, ServerConfig};
 use crate::rig::campaign;
 use crate::rig::link::LinkKind;
 use crate::rig::presets;
@@ -32,9 +33,6 @@ struct CreateCampaign {
     spec: Option<Value>,
     link: Option<String>,
 }
-
-/// Most runs one campaign may plan (a sweep multiplies scenarios).
-const MAX_RUNS_PER_CAMPAIGN: usize = 1000;
 
 async fn create(
     State(state): State<AppState>,
@@ -84,20 +82,25 @@ async fn start(
     spec: CampaignSpec,
     preset: Option<&str>,
 ) -> Result<(StatusCode, [(header::HeaderName, String); 1], Json<Value>), ApiError> {
-    if matches!(spec.link, LinkKind::Serial { .. }) {
-        // A request must never open an arbitrary device path.
-        return Err(ApiError::bad_request(
-            "link",
-            "serial links need a configured device allowlist; none is configured",
-        ));
+    if state.runner.is_shutting_down() {
+        return Err(ApiError {
+            status: StatusCode::SERVICE_UNAVAILABLE,
+            code: "shutting_down",
+            message: "the server is shutting down and starts no campaign".into(),
+            field: None,
+        });
     }
+    let mut spec = spec;
+    resolve_serial(&state.config, &mut spec.link)?;
     spec.validate()?;
+    check_limits(&state.config.limits, &spec)?;
     let plans = sweep::plan(&spec);
-    if plans.len() > MAX_RUNS_PER_CAMPAIGN {
+    let max_runs = state.config.limits.max_runs_per_campaign;
+    if plans.len() > max_runs {
         return Err(ApiError::bad_request(
             "sweep",
             format!(
-                "{} runs is more than the {MAX_RUNS_PER_CAMPAIGN} allowed per campaign",
+                "{} runs is more than the {max_runs} allowed per campaign",
                 plans.len()
             ),
         ));
@@ -108,6 +111,16 @@ async fn start(
         .iter()
         .map(|p| sweep::apply(&spec, p))
         .collect::<Result<Vec<_>, _>>()?;
+    for single in &singles {
+        // A sweep may not reach past the limits or to another device either.
+        check_limits(&state.config.limits, single)?;
+        if single.link != spec.link {
+            return Err(ApiError::bad_request(
+                "sweep",
+                "a sweep may not vary the link",
+            ));
+        }
+    }
     let id = state.store.create_campaign(&spec, preset).await?;
     let mut run_ids = Vec::with_capacity(plans.len());
     for (i, (plan, single)) in plans.iter().zip(&singles).enumerate() {
@@ -123,13 +136,11 @@ async fn start(
         };
         run_ids.push(state.store.create_run(run).await?);
     }
-    let workers = campaign::max_workers(&spec);
-    tokio::spawn(execute(
-        state.clone(),
+    state.runner.submit(
         id,
         run_ids.into_iter().zip(singles).collect(),
-        workers,
-    ));
+        campaign::is_exclusive(&spec),
+    );
     let location = format!("/api/campaigns/{id}");
     Ok((
         StatusCode::ACCEPTED,
@@ -139,6 +150,43 @@ async fn start(
 }
 
 /// The campaign a path names: 400 for an id that is not a number, 404 for an unknown one.
+/// A serial link may only name a device of the config's allowlist (by name or exact path); it
+/// is rewritten to the allowlisted path, so a request can never open an arbitrary one.
+fn resolve_serial(config: &ServerConfig, link: &mut LinkKind) -> Result<(), ApiError> {
+    if let LinkKind::Serial { path, baud } = link {
+        let device = config
+            .serial_device(path, *baud)
+            .map_err(|e| ApiError::bad_request("link", e))?;
+        *path = device.path.to_string_lossy().into_owned();
+    }
+    Ok(())
+}
+
+/// The server's per-request limits on duration and rate.
+fn check_limits(limits: &Limits, spec: &CampaignSpec) -> Result<(), ApiError> {
+    if spec.timing.rate_hz > limits.max_rate_hz {
+        return Err(ApiError::bad_request(
+            "timing.rate_hz",
+            format!(
+                "{} Hz is above this server's limit of {} Hz",
+                spec.timing.rate_hz, limits.max_rate_hz
+            ),
+        ));
+    }
+    for (i, s) in spec.scenarios.iter().enumerate() {
+        if s.duration_s > limits.max_duration_s {
+            return Err(ApiError::bad_request(
+                format!("scenarios[{i}].duration_s"),
+                format!(
+                    "{} s is above this server's limit of {} s",
+                    s.duration_s, limits.max_duration_s
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 async fn campaign_by_id(state: &AppState, id: &str) -> Result<crate::store::CampaignRow, ApiError> {
     let id: CampaignId = id
         .parse()
@@ -161,68 +209,6 @@ async fn rerun(
     start(&state, spec, campaign.preset.as_deref()).await
 }
 
-/// Runs a campaign's runs on blocking threads (the loops are synchronous) and stores each
-/// result as it completes; stops starting runs once the campaign is cancelled.
-async fn execute(state: AppState, id: CampaignId, runs: Vec<(i64, CampaignSpec)>, workers: usize) {
-    let store = state.store.clone();
-    let _ = store
-        .set_campaign_status(id, CampaignStatus::Running, None)
-        .await;
-    let runs = std::sync::Arc::new(std::sync::Mutex::new(runs.into_iter()));
-    let mut tasks = Vec::new();
-    for _ in 0..workers.max(1) {
-        let (state, runs) = (state.clone(), runs.clone());
-        tasks.push(tokio::spawn(async move {
-            let store = &state.store;
-            loop {
-                if state.cancelled(id) {
-                    break;
-                }
-                let next = runs.lock().map(|mut it| it.next()).unwrap_or(None);
-                let Some((run_id, single)) = next else { break };
-                // Fails when the run was cancelled meanwhile: skip it.
-                if store.mark_run_running(run_id).await.is_err() {
-                    continue;
-                }
-                let result =
-                    tokio::task::spawn_blocking(move || campaign::run_scenario(&single, 0)).await;
-                match result {
-                    Ok(Ok(r)) => {
-                        if let Err(e) = store.finish_run(run_id, &r).await {
-                            let _ = store
-                                .fail_run(run_id, &format!("cannot store the result: {e}"))
-                                .await;
-                        }
-                    }
-                    Ok(Err(e)) => {
-                        let _ = store.fail_run(run_id, &e.to_string()).await;
-                    }
-                    Err(e) => {
-                        let _ = store
-                            .fail_run(run_id, &format!("the run panicked: {e}"))
-                            .await;
-                    }
-                }
-            }
-        }));
-    }
-    for t in tasks {
-        let _ = t.await;
-    }
-    let end = if state.cancelled(id) {
-        CampaignStatus::Cancelled
-    } else {
-        CampaignStatus::Completed
-    };
-    if end == CampaignStatus::Cancelled {
-        let _ = store.cancel_queued_runs(id).await;
-    }
-    let _ = store.set_campaign_status(id, end, None).await;
-    if let Ok(mut c) = state.cancels.lock() {
-        c.remove(&id);
-    }
-}
-
 /// `POST /api/campaigns/{id}/cancel`: no further run starts; the runs in progress finish
 /// (a lockstep run takes well under a second) and are kept.
 async fn cancel(
@@ -239,9 +225,7 @@ async fn cancel(
             field: Some("status".into()),
         });
     }
-    if let Ok(mut c) = state.cancels.lock() {
-        c.insert(id);
-    }
+    state.runner.cancel(id);
     let cancelled = state.store.cancel_queued_runs(id).await?;
     Ok((
         StatusCode::ACCEPTED,

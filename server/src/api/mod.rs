@@ -3,9 +3,11 @@
 //! get) and runs (record, decimated series, CSV). Cancel/rerun, live SSE, compare, OpenAPI and
 //! the dashboard join it in the next issues.
 
+mod auth;
 mod campaigns;
 mod compare;
 mod error;
+mod live;
 mod model;
 mod presets;
 mod runs;
@@ -13,51 +15,51 @@ mod runs;
 pub use error::ApiError;
 pub(crate) use model::model_json;
 
+use crate::config::ServerConfig;
+use crate::runner::Runner;
 use crate::store::Store;
 use axum::extract::DefaultBodyLimit;
 use axum::{Json, Router, routing::get};
 use serde_json::{Value, json};
+use std::sync::Arc;
 
 /// What every handler shares.
 #[derive(Clone)]
 pub struct AppState {
     pub store: Store,
-    /// Campaigns asked to stop: their runners start no further run.
-    pub cancels:
-        std::sync::Arc<std::sync::Mutex<std::collections::HashSet<crate::store::CampaignId>>>,
+    pub runner: Runner,
+    pub config: Arc<ServerConfig>,
 }
 
 impl AppState {
-    pub fn new(store: Store) -> Self {
+    /// The state of a server with `config`; its queue runs `config.workers` lockstep runs at once.
+    pub fn new(store: Store, config: ServerConfig) -> Self {
         Self {
+            runner: Runner::new(store.clone(), config.workers),
             store,
-            cancels: Default::default(),
+            config: Arc::new(config),
         }
-    }
-
-    fn cancelled(&self, id: crate::store::CampaignId) -> bool {
-        self.cancels
-            .lock()
-            .map(|c| c.contains(&id))
-            .unwrap_or(false)
     }
 }
 
-/// Largest request body accepted (a campaign spec with inline profiles fits easily).
-const MAX_BODY_BYTES: usize = 1 << 20;
-
 /// The whole application router.
 pub fn router(state: AppState) -> Router {
+    let body_limit = state.config.limits.max_body_bytes;
     let api = Router::new()
         .route("/health", get(health))
         .merge(model::router())
         .merge(presets::router())
         .merge(campaigns::router())
         .merge(runs::router())
-        .merge(compare::router());
+        .merge(live::router())
+        .merge(compare::router())
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::require_token,
+        ));
     Router::new()
         .nest("/api", api)
-        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(DefaultBodyLimit::max(body_limit))
         .with_state(state)
 }
 

@@ -179,6 +179,9 @@ fn summary_table(results: &[PlannedResult]) -> String {
                     RunEnd::LinkLost { at_s, message } => {
                         format!(" (link lost at {at_s:.3} s: {message})")
                     }
+                    RunEnd::Interrupted { at_s, reason } => {
+                        format!(" (interrupted at {at_s:.3} s: {reason})")
+                    }
                 };
                 out.push_str(&format!(
                     "{:<24} {:>7} {:>8.2} ° {:>8.2} rad {:>10.2} N  {}{}\n",
@@ -226,6 +229,7 @@ fn junit_xml(spec: &CampaignSpec, results: &[PlannedResult]) -> String {
                     failures += 1;
                     let why = match &r.end {
                         RunEnd::LinkLost { message, .. } => format!("link lost: {message}"),
+                        RunEnd::Interrupted { reason, .. } => format!("interrupted: {reason}"),
                         RunEnd::Completed => "a criterion failed".to_string(),
                     };
                     cases.push_str(&format!(

@@ -1,39 +1,93 @@
 //! `wiprig serve`: the HTTP server a lab leaves running next to the rig.
 
+use crate::config::ServerConfig;
 use anyhow::Context;
 use clap::Args;
 use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
-    /// Address to listen on.
-    #[arg(long, default_value = "127.0.0.1:8080")]
-    bind: SocketAddr,
-    /// SQLite database file (created and migrated on first start).
-    #[arg(long, default_value = "wiprig.db")]
-    db: String,
+    /// Configuration file (TOML: bind, db, token, workers, [limits], [[serial]] allowlist).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Address to listen on [default: 127.0.0.1:8080, or the config's `bind`].
+    #[arg(long)]
+    bind: Option<SocketAddr>,
+    /// SQLite database file, created and migrated on first start [default: wiprig.db].
+    #[arg(long)]
+    db: Option<String>,
+    /// Lockstep runs at once [default: the number of cores].
+    #[arg(long)]
+    workers: Option<usize>,
+}
+
+/// How long lockstep runs in progress may take to finish on shutdown before they are stopped
+/// (real-time and serial runs stop at once).
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(10);
+
+/// The configuration: the file's, then the flags on top, checked as a whole.
+fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
+    let mut config = match &args.config {
+        Some(path) => ServerConfig::load(path)?,
+        None => ServerConfig::default(),
+    };
+    if let Some(bind) = args.bind {
+        config.bind = bind;
+    }
+    if let Some(db) = &args.db {
+        config.db.clone_from(db);
+    }
+    if let Some(w) = args.workers {
+        config.workers = w;
+    }
+    config.check()?;
+    Ok(config)
 }
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
+    let config = config(args)?;
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     runtime.block_on(async {
-        let store = crate::store::Store::open(&args.db)
+        let store = crate::store::Store::open(&config.db)
             .await
-            .with_context(|| format!("cannot open the database {}", args.db))?;
+            .with_context(|| format!("cannot open the database {}", config.db))?;
         let interrupted = store.recover_interrupted().await.context("recovery")?;
         if interrupted > 0 {
             eprintln!("wiprig: marked {interrupted} run(s) left running by a crash as interrupted");
         }
-        let listener = tokio::net::TcpListener::bind(args.bind)
+        let listener = tokio::net::TcpListener::bind(config.bind)
             .await
-            .with_context(|| format!("cannot listen on {}", args.bind))?;
-        eprintln!("wiprig: listening on http://{}", listener.local_addr()?);
-        let state = crate::api::AppState::new(store.clone());
-        crate::api::serve(listener, state, shutdown_signal())
-            .await
-            .context("server failed")?;
+            .with_context(|| format!("cannot listen on {}", config.bind))?;
+        eprintln!(
+            "wiprig: listening on http://{} ({} worker(s), token {})",
+            listener.local_addr()?,
+            config.workers,
+            if config.requires_token() {
+                "required"
+            } else {
+                "off"
+            }
+        );
+        let state = crate::api::AppState::new(store.clone(), config);
+        let runner = state.runner.clone();
+        // The signal first stops the queue (so SSE streams and runs end), then HTTP drains.
+        let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel::<()>();
+        let queue = runner.clone();
+        tokio::spawn(async move {
+            shutdown_signal().await;
+            queue.shutdown(SHUTDOWN_GRACE).await;
+            let _ = stopped_tx.send(());
+        });
+        crate::api::serve(listener, state, async {
+            let _ = stopped_rx.await;
+        })
+        .await
+        .context("server failed")?;
         // Flush the WAL into the database file before exiting.
         store.close().await;
+        eprintln!("wiprig: stopped");
         Ok(())
     })
 }
@@ -55,5 +109,5 @@ async fn shutdown_signal() {
     #[cfg(not(unix))]
     let term = std::future::pending::<()>();
     tokio::select! { _ = ctrl_c => {}, _ = term => {} }
-    eprintln!("wiprig: shutting down");
+    eprintln!("wiprig: shutting down: no new runs; storing the runs in progress");
 }

@@ -5,6 +5,7 @@ use super::link::{FirmwareCommand, InProcessLink, Link, LinkKind, PtyLink, Seria
 use super::lockstep::{self, RigError, RunResult};
 use super::spec::{CampaignSpec, TimingMode};
 use super::sweep::{self, RunPlan};
+use super::tap::RunTap;
 use wiprig_firmware::reference::{self, BuildOptions};
 use wiprig_plant_emulator::Params;
 
@@ -56,21 +57,34 @@ pub fn check_link_budget(spec: &CampaignSpec) -> Result<(), RigError> {
 
 /// Runs scenario `index` on a fresh link.
 pub fn run_scenario(spec: &CampaignSpec, index: usize) -> Result<RunResult, RigError> {
+    run_scenario_tapped(spec, index, RunTap::default())
+}
+
+/// [`run_scenario`], showing its progress through `tap` (live rows, chunks, a stop request).
+pub fn run_scenario_tapped(
+    spec: &CampaignSpec,
+    index: usize,
+    tap: RunTap,
+) -> Result<RunResult, RigError> {
     spec.validate()?;
     check_link_budget(spec)?;
     let mut link = open_link(&spec.link)?;
     match spec.timing.mode {
-        TimingMode::Lockstep => lockstep::run(spec, index, link.as_mut()),
-        TimingMode::Realtime => super::realtime::run(spec, index, link.as_mut()),
+        TimingMode::Lockstep => lockstep::run_tapped(spec, index, link.as_mut(), tap),
+        TimingMode::Realtime => super::realtime::run_tapped(spec, index, link.as_mut(), tap),
     }
+}
+
+/// Whether a run of `spec` needs the rig to itself: a real-time run owns the clock (and a core),
+/// a serial run the port.
+pub fn is_exclusive(spec: &CampaignSpec) -> bool {
+    spec.timing.mode == TimingMode::Realtime || matches!(spec.link, LinkKind::Serial { .. })
 }
 
 /// How many runs may go at once: lockstep runs are independent (each its own DUT), so they
 /// spread over the cores; real-time runs share one clock and serial runs one port: one at a time.
 pub fn max_workers(spec: &CampaignSpec) -> usize {
-    let exclusive =
-        spec.timing.mode == TimingMode::Realtime || matches!(spec.link, LinkKind::Serial { .. });
-    if exclusive {
+    if is_exclusive(spec) {
         1
     } else {
         std::thread::available_parallelism().map_or(1, |n| n.get())

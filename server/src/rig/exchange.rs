@@ -9,6 +9,7 @@ use super::metrics::{
 };
 use super::series::{Row, Series};
 use super::spec::{CampaignSpec, ScenarioSpec};
+use super::tap::{RunTap, TapState};
 use serde::Serialize;
 use std::time::Duration;
 use wiprig_plant_emulator::{
@@ -63,6 +64,11 @@ pub enum RunEnd {
     LinkLost {
         at_s: f64,
         message: String,
+    },
+    /// Its owner stopped it (the server shutting down); the data up to `at_s` is kept.
+    Interrupted {
+        at_s: f64,
+        reason: String,
     },
 }
 
@@ -372,10 +378,11 @@ pub(super) struct Recorder {
     whole: MetricsAccumulator,
     windowed: Vec<(super::metrics::Window, MetricsAccumulator)>,
     series: Series,
+    tap: TapState,
 }
 
 impl Recorder {
-    pub(super) fn new(bench: &Bench<'_>) -> Self {
+    pub(super) fn new(bench: &Bench<'_>, tap: RunTap) -> Self {
         let scenario = bench.scenario;
         let config = MetricsConfig {
             tilt_limit_deg: scenario.tilt_limit_deg,
@@ -393,7 +400,13 @@ impl Recorder {
             whole: MetricsAccumulator::new(config),
             windowed,
             series: Series::with_capacity(bench.steps),
+            tap: TapState::new(tap, bench.rate_hz),
         }
+    }
+
+    /// Whether the run's owner asked it to end now (checked once per period).
+    pub(super) fn stop_requested(&self) -> bool {
+        self.tap.stop_requested()
     }
 
     fn record(&mut self, s: &Sample, d: f64) {
@@ -401,7 +414,7 @@ impl Recorder {
         for (_, acc) in &mut self.windowed {
             acc.push(s);
         }
-        self.series.push(&Row([
+        let row = Row([
             s.t,
             s.phi,
             s.phi_dot,
@@ -414,7 +427,12 @@ impl Recorder {
             torque_nm(s.fd_hat, d, s.theta_hat),
             s.voltage,
             s.phi_ref,
-        ]));
+        ]);
+        self.series.push(&row);
+        let series = &self.series;
+        self.tap.recorded(&row, |first| {
+            series.copy_range(first, super::tap::CHUNK_SAMPLES)
+        });
     }
 
     /// Judges the run and assembles its result.

@@ -8,13 +8,24 @@ use super::exchange::{Bench, MAX_CALIBRATION_S, Outcome, Recorder, Tx};
 use super::link::{Link, LinkError};
 use super::metrics::TimingMetrics;
 use super::spec::CampaignSpec;
+use super::tap::RunTap;
 use std::time::Duration;
 use wiprig_protocol::{ActuatorFrame, Command, Fault, Message, StatusFlags};
 
 /// Runs scenario `index` of `spec` over `link` in lockstep.
 pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<RunResult, RigError> {
+    run_tapped(spec, index, link, RunTap::default())
+}
+
+/// [`run`], showing its progress through `tap` and ending early when the tap asks.
+pub fn run_tapped(
+    spec: &CampaignSpec,
+    index: usize,
+    link: &mut dyn Link,
+    tap: RunTap,
+) -> Result<RunResult, RigError> {
     let mut bench = Bench::new(spec, index)?;
-    let mut rec = Recorder::new(&bench);
+    let mut rec = Recorder::new(&bench, tap);
     let mut tx = Tx { link, seq: 0 };
     let firmware = bench.start_dut(spec, &mut tx)?;
     let period_us = 1e6 / f64::from(bench.rate_hz);
@@ -29,6 +40,13 @@ pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<Run
     let mut k = 0usize;
     while k < bench.steps {
         let t = k as f64 * bench.dt;
+        if rec.stop_requested() {
+            end = RunEnd::Interrupted {
+                at_s: t,
+                reason: "stopped by the server (shutting down)".into(),
+            };
+            break;
+        }
         let rig_time_us = (sent as f64 * period_us).round() as u64;
         tx.link.set_time_us(rig_time_us);
         if bench.faults.power_lost(t) {
@@ -92,7 +110,7 @@ pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<Run
         bench.advance(t, &held, &mut rec)?;
         k += 1;
     }
-    if matches!(end, RunEnd::Completed) {
+    if !matches!(end, RunEnd::LinkLost { .. }) {
         // Best effort: a DUT that misses the Stop still stops on its watchdog.
         let _ = tx.send(Message::Command(Command::stop()));
     }

@@ -13,4 +13,5 @@ pub mod realtime;
 pub mod series;
 pub mod spec;
 pub mod sweep;
+pub mod tap;
 pub mod timing;

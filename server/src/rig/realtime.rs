@@ -14,6 +14,7 @@ use super::exchange::{
 use super::link::Link;
 use super::metrics::TimingMetrics;
 use super::spec::CampaignSpec;
+use super::tap::RunTap;
 use super::timing::LatencyHistogram;
 use std::time::{Duration, Instant};
 use wiprig_protocol::{ActuatorFrame, Command, Fault, Message, StatusFlags};
@@ -86,6 +87,16 @@ fn wait_until<E>(deadline: Instant, mut between: impl FnMut() -> Result<(), E>) 
 
 /// Runs scenario `index` in real time on a dedicated thread.
 pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<RunResult, RigError> {
+    run_tapped(spec, index, link, RunTap::default())
+}
+
+/// [`run`], showing its progress through `tap` and ending early when the tap asks.
+pub fn run_tapped(
+    spec: &CampaignSpec,
+    index: usize,
+    link: &mut dyn Link,
+    tap: RunTap,
+) -> Result<RunResult, RigError> {
     // The last core: on a 2-core machine the first one keeps the OS, the firmware and the HTTP
     // side.
     let cpu = std::thread::available_parallelism()
@@ -97,7 +108,7 @@ pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<Run
             .name("wiprig-rt".into())
             .spawn_scoped(scope, move || {
                 let setup = claim_realtime(cpu);
-                let result = run_loop(spec, index, link, setup);
+                let result = run_loop(spec, index, link, setup, tap);
                 release_realtime(&setup);
                 result
             })
@@ -169,9 +180,10 @@ fn run_loop(
     index: usize,
     link: &mut dyn Link,
     setup: RealtimeSetup,
+    tap: RunTap,
 ) -> Result<RunResult, RigError> {
     let mut bench = Bench::new(spec, index)?;
-    let mut rec = Recorder::new(&bench);
+    let mut rec = Recorder::new(&bench, tap);
     let mut tx = Tx { link, seq: 0 };
     let firmware = bench.start_dut(spec, &mut tx)?;
     let period = Duration::from_secs_f64(bench.dt);
@@ -191,6 +203,13 @@ fn run_loop(
     while k < bench.steps {
         let deadline = epoch + period * tick;
         let t = k as f64 * bench.dt;
+        if rec.stop_requested() {
+            end = RunEnd::Interrupted {
+                at_s: t,
+                reason: "stopped by the server (shutting down)".into(),
+            };
+            break;
+        }
         let waited = wait_until(deadline, || {
             drain(
                 tx.link,
@@ -269,7 +288,7 @@ fn run_loop(
             }
         }
     }
-    if matches!(end, RunEnd::Completed) {
+    if !matches!(end, RunEnd::LinkLost { .. }) {
         // Collect the replies still in flight before counting losses.
         let until = Instant::now()
             + Duration::from_millis(u64::from(spec.timing.reply_timeout_ms).min(200));

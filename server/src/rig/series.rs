@@ -61,6 +61,14 @@ impl Series {
         self.columns.get(i).map(Vec::as_slice)
     }
 
+    /// A copy of samples `[first, first + n)` of every channel (clipped to what exists).
+    pub fn copy_range(&self, first: usize, n: usize) -> Vec<Vec<f64>> {
+        self.columns
+            .iter()
+            .map(|c| c[first.min(c.len())..(first + n).min(c.len())].to_vec())
+            .collect()
+    }
+
     /// CSV with a header row, full rate.
     pub fn to_csv(&self) -> String {
         let columns: Vec<&[f64]> = self.columns.iter().map(Vec::as_slice).collect();

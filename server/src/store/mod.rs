@@ -3,7 +3,9 @@
 //! with `sqlx::migrate!` and applied by [`Store::open`].
 //!
 //! Runtime queries only (no compile-time macros, no `DATABASE_URL`). The rig loop never awaits
-//! the store: a run's whole result is written once, in one transaction, by [`Store::finish_run`].
+//! the store: full chunks of a running run arrive through [`Store::append_chunk`] from a writer
+//! task (so a crash keeps the data so far), and the result, with the chunks not yet stored, is
+//! written once, in one transaction, by [`Store::finish_run`].
 
 mod codec;
 
@@ -12,18 +14,20 @@ use crate::rig::lockstep::{RunEnd, RunResult};
 use crate::rig::metrics::{RunMetrics, TimingMetrics};
 use crate::rig::series::{CHANNELS, Series};
 use crate::rig::spec::CampaignSpec;
+use crate::rig::tap::SeriesChunk;
 use serde_json::Value;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{FromRow, SqlitePool};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::str::FromStr;
 use std::time::Duration;
 
 pub use codec::{DEFLATE, RAW, XOR_SHUFFLE_DEFLATE};
 pub use types::*;
 
-/// Samples per series chunk (64 KiB of raw f64 per channel chunk).
-pub const CHUNK_SAMPLES: usize = 8192;
+/// Samples per series chunk (64 KiB of raw f64 per channel chunk); the rig cuts the same chunks
+/// while a run runs.
+pub use crate::rig::tap::CHUNK_SAMPLES;
 
 /// Current time as SQL: RFC 3339 UTC with milliseconds.
 const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
@@ -322,10 +326,12 @@ impl Store {
         let status = match result.end {
             RunEnd::Completed => RunStatus::Completed,
             RunEnd::LinkLost { .. } => RunStatus::LinkLost,
+            RunEnd::Interrupted { .. } => RunStatus::Interrupted,
         };
         let error = match &result.end {
             RunEnd::Completed => None,
             RunEnd::LinkLost { message, .. } => Some(message.as_str()),
+            RunEnd::Interrupted { reason, .. } => Some(reason.as_str()),
         };
         let series = &result.series;
         let t = series.channel("t").unwrap_or(&[]);
@@ -343,8 +349,10 @@ impl Store {
         // Encode before taking the write lock: the transaction holds it for the inserts only.
         // Compression is CPU work (about 0.5 s for 60 s x 12 channels in release): off the
         // async workers, on a copy of the series.
+        // Chunks stored while the run ran are not written again.
+        let skip = self.stored_chunks(id).await?;
         let owned = series.clone();
-        let chunks = tokio::task::spawn_blocking(move || encode_series(&owned))
+        let chunks = tokio::task::spawn_blocking(move || encode_series(&owned, &skip))
             .await
             .map_err(|e| StoreError::Corrupt(format!("series encoder panicked: {e}")))?;
 
@@ -408,23 +416,7 @@ impl Store {
             .execute(&mut *tx)
             .await?;
         }
-        for c in &chunks {
-            sqlx::query(
-                "INSERT INTO series_chunks (run_id, channel, chunk_index, first_sample, n_samples, \
-                   t_first, t_last, encoding, data) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
-            )
-            .bind(id)
-            .bind(c.channel)
-            .bind(c.index as i64)
-            .bind(c.first_sample as i64)
-            .bind(c.n_samples as i64)
-            .bind(c.t_first)
-            .bind(c.t_last)
-            .bind(c.encoding)
-            .bind(&c.data)
-            .execute(&mut *tx)
-            .await?;
-        }
+        series::insert_chunks(&mut tx, id, &chunks).await?;
         tx.commit().await?;
         Ok(())
     }

@@ -100,6 +100,38 @@ impl Store {
         Ok(out)
     }
 
+    /// Stores a chunk recorded while the run is running, so a crash or a shutdown keeps the
+    /// data so far. Ignored (Ok) once the run has ended: its result already holds the chunk.
+    pub async fn append_chunk(&self, run_id: RunId, chunk: SeriesChunk) -> Result<(), StoreError> {
+        if chunk.columns.len() != CHANNELS.len() || chunk.is_empty() {
+            return Err(invalid("chunk", "a chunk holds every channel, non-empty"));
+        }
+        let chunks = tokio::task::spawn_blocking(move || encode_chunk(&chunk))
+            .await
+            .map_err(|e| StoreError::Corrupt(format!("series encoder panicked: {e}")))?;
+        let mut tx = self.pool.begin().await?;
+        let running: Option<i64> =
+            sqlx::query_scalar("SELECT id FROM runs WHERE id = ?1 AND status = 'running'")
+                .bind(run_id)
+                .fetch_optional(&mut *tx)
+                .await?;
+        if running.is_some() {
+            insert_chunks(&mut tx, run_id, &chunks).await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Chunk indexes of a run already stored (all channels of a chunk go in one transaction).
+    pub(super) async fn stored_chunks(&self, run_id: RunId) -> Result<BTreeSet<usize>, StoreError> {
+        let rows: Vec<i64> =
+            sqlx::query_scalar("SELECT DISTINCT chunk_index FROM series_chunks WHERE run_id = ?1")
+                .bind(run_id)
+                .fetch_all(&self.pool)
+                .await?;
+        Ok(rows.into_iter().map(|i| i as usize).collect())
+    }
+
     /// Total bytes of stored series BLOBs of a run (what the chunks cost on disk, before page
     /// overhead).
     pub async fn series_bytes(&self, run_id: RunId) -> Result<u64, StoreError> {
@@ -112,7 +144,8 @@ impl Store {
     }
 }
 
-pub(super) fn encode_series(series: &Series) -> Vec<EncodedChunk> {
+/// The chunks of `series` whose index is not in `skip` (those already stored during the run).
+pub(super) fn encode_series(series: &Series, skip: &BTreeSet<usize>) -> Vec<EncodedChunk> {
     let Some(t) = series.channel("t") else {
         return Vec::new();
     };
@@ -120,20 +153,71 @@ pub(super) fn encode_series(series: &Series) -> Vec<EncodedChunk> {
     for channel in CHANNELS {
         let col = series.channel(channel).unwrap_or(&[]);
         for (index, values) in col.chunks(CHUNK_SAMPLES).enumerate() {
+            if skip.contains(&index) {
+                continue;
+            }
             let first = index * CHUNK_SAMPLES;
-            let ts = &t[first..first + values.len()];
-            let (encoding, data) = codec::encode(values);
-            out.push(EncodedChunk {
-                channel,
-                index,
-                first_sample: first,
-                n_samples: values.len(),
-                t_first: ts[0],
-                t_last: ts[ts.len() - 1],
-                encoding,
-                data,
-            });
+            out.push(encode_one(channel, index, first, values, &t[first..]));
         }
     }
     out
+}
+
+/// Every channel of one chunk recorded during a run.
+pub(super) fn encode_chunk(chunk: &SeriesChunk) -> Vec<EncodedChunk> {
+    let t = &chunk.columns[0];
+    CHANNELS
+        .iter()
+        .zip(&chunk.columns)
+        .filter(|(_, values)| !values.is_empty())
+        .map(|(channel, values)| encode_one(channel, chunk.index, chunk.first_sample, values, t))
+        .collect()
+}
+
+/// `values` (non-empty) starting at sample `first`; `t` holds the times from that sample on.
+fn encode_one(
+    channel: &'static str,
+    index: usize,
+    first: usize,
+    values: &[f64],
+    t: &[f64],
+) -> EncodedChunk {
+    let ts = &t[..values.len()];
+    let (encoding, data) = codec::encode(values);
+    EncodedChunk {
+        channel,
+        index,
+        first_sample: first,
+        n_samples: values.len(),
+        t_first: ts[0],
+        t_last: ts[ts.len() - 1],
+        encoding,
+        data,
+    }
+}
+
+/// Inserts encoded chunks inside the caller's transaction.
+pub(super) async fn insert_chunks(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    run_id: RunId,
+    chunks: &[EncodedChunk],
+) -> Result<(), StoreError> {
+    for c in chunks {
+        sqlx::query(
+            "INSERT INTO series_chunks (run_id, channel, chunk_index, first_sample, n_samples, \
+               t_first, t_last, encoding, data) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+        )
+        .bind(run_id)
+        .bind(c.channel)
+        .bind(c.index as i64)
+        .bind(c.first_sample as i64)
+        .bind(c.n_samples as i64)
+        .bind(c.t_first)
+        .bind(c.t_last)
+        .bind(c.encoding)
+        .bind(&c.data)
+        .execute(&mut **tx)
+        .await?;
+    }
+    Ok(())
 }

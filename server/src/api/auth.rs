@@ -1,0 +1,67 @@
+//! Bearer-token check for requests that change something. With a token in the config every
+//! POST/PUT/PATCH/DELETE under `/api` must carry `Authorization: Bearer <token>`; reads stay
+//! open (the dashboard and CI read without credentials). The config refuses a non-loopback bind
+//! without a token, so off loopback nothing mutates anonymously.
+
+use super::{ApiError, AppState};
+use axum::extract::{Request, State};
+use axum::http::{Method, StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+
+pub async fn require_token(
+    State(state): State<AppState>,
+    request: Request,
+    next: Next,
+) -> Response {
+    let mutating = !matches!(
+        *request.method(),
+        Method::GET | Method::HEAD | Method::OPTIONS
+    );
+    let Some(token) = state.config.token.as_deref().filter(|_| mutating) else {
+        return next.run(request).await;
+    };
+    let given = request
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    let reason = match given {
+        None => {
+            "this server needs `Authorization: Bearer <token>` for requests that change something"
+        }
+        Some(g) if !constant_time_eq(g.as_bytes(), token.as_bytes()) => "the bearer token is wrong",
+        Some(_) => return next.run(request).await,
+    };
+    let mut response = ApiError {
+        status: StatusCode::UNAUTHORIZED,
+        code: "unauthorized",
+        message: reason.into(),
+        field: Some("authorization".into()),
+    }
+    .into_response();
+    response.headers_mut().insert(
+        header::WWW_AUTHENTICATE,
+        header::HeaderValue::from_static("Bearer"),
+    );
+    response
+}
+
+/// Compares without stopping at the first difference, so response time says nothing about how
+/// much of a guess was right.
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn constant_time_eq_is_equality() {
+        assert!(super::constant_time_eq(b"secret-token", b"secret-token"));
+        assert!(!super::constant_time_eq(b"secret-token", b"secret-tokeN"));
+        assert!(!super::constant_time_eq(b"secret", b"secret-token"));
+    }
+}

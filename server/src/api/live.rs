@@ -1,0 +1,119 @@
+//! `GET /api/runs/{id}/live`: Server-Sent Events of a run while it runs.
+//!
+//! Events: `status` (`{"status"}`) first; `samples` (`{"channels": [...], "rows": [[...], ...]}`)
+//! about five times a second, the rows decimated to 50 per second of rig time; `lagged`
+//! (`{"skipped"}`) when this viewer fell behind and batches were skipped; `end` (`{"status"}`)
+//! once the run is over, then the stream closes. A queued run is waited for; a finished run
+//! answers `status` and `end` at once. The stream also ends when the server shuts down.
+
+use super::{ApiError, AppState};
+use crate::rig::series::CHANNELS;
+use crate::runner::live::LiveEvent;
+use crate::store::{RunId, RunStatus};
+use axum::Router;
+use axum::extract::{Path, State};
+use axum::response::IntoResponse;
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::routing::get;
+use serde_json::json;
+use std::convert::Infallible;
+use std::time::Duration;
+use tokio::sync::{broadcast, mpsc};
+use tokio_stream::wrappers::ReceiverStream;
+
+pub fn router() -> Router<AppState> {
+    Router::new().route("/runs/{id}/live", get(live))
+}
+
+/// How often a viewer of a queued run checks whether it has started.
+const QUEUED_POLL: Duration = Duration::from_millis(200);
+
+async fn live(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<impl IntoResponse, ApiError> {
+    let id: RunId = id
+        .parse()
+        .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a run id")))?;
+    let run = state
+        .store
+        .get_run(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("run", id))?;
+    let (tx, rx) = mpsc::channel(16);
+    let first = run.status;
+    tokio::spawn(async move {
+        let runner = state.runner.clone();
+        tokio::select! {
+            _ = stream_run(&state, id, first, &tx) => {}
+            _ = runner.shutting_down() => {
+                let _ = tx.send(Ok(event("end", json!({"status": "server_shutting_down"})))).await;
+            }
+        }
+    });
+    Ok(Sse::new(ReceiverStream::new(rx)).keep_alive(KeepAlive::default()))
+}
+
+fn event(name: &str, data: serde_json::Value) -> Event {
+    Event::default().event(name).data(data.to_string())
+}
+
+type Tx = mpsc::Sender<Result<Event, Infallible>>;
+
+/// Feeds one viewer until the run ends or the viewer goes away (a failed send).
+async fn stream_run(state: &AppState, id: RunId, first: RunStatus, tx: &Tx) {
+    let send = |name: &str, data: serde_json::Value| {
+        let e = event(name, data);
+        async move { tx.send(Ok(e)).await.is_ok() }
+    };
+    if !send("status", json!({"status": first})).await {
+        return;
+    }
+    let mut status = first;
+    let mut events = loop {
+        // Subscribe before re-reading the status: a run that starts in between is not missed.
+        if let Some(rx) = state.runner.live().subscribe(id) {
+            break rx;
+        }
+        if status != RunStatus::Queued && status != RunStatus::Running {
+            let _ = send("end", json!({"status": status})).await;
+            return;
+        }
+        tokio::time::sleep(QUEUED_POLL).await;
+        match state.store.get_run(id).await {
+            Ok(Some(run)) => status = run.status,
+            _ => return,
+        }
+        if tx.is_closed() {
+            return;
+        }
+    };
+    loop {
+        match events.recv().await {
+            Ok(LiveEvent::Samples(rows)) => {
+                let rows: Vec<&[f64]> = rows.iter().map(|r| r.0.as_slice()).collect();
+                if !send("samples", json!({"channels": CHANNELS, "rows": rows})).await {
+                    return;
+                }
+            }
+            Ok(LiveEvent::End(end)) => {
+                let _ = send("end", json!({"status": end})).await;
+                return;
+            }
+            Err(broadcast::error::RecvError::Lagged(skipped)) => {
+                if !send("lagged", json!({"skipped": skipped})).await {
+                    return;
+                }
+            }
+            Err(broadcast::error::RecvError::Closed) => {
+                // Closed without an end event: the run's channel went away; say how it ended.
+                let status = match state.store.get_run(id).await {
+                    Ok(Some(run)) => json!(run.status),
+                    _ => json!("unknown"),
+                };
+                let _ = send("end", json!({"status": status})).await;
+                return;
+            }
+        }
+    }
+}

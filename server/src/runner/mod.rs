@@ -1,0 +1,288 @@
+//! The campaign queue: runs campaigns' runs on the rig, stores each result as it completes, and
+//! shows running runs live.
+//!
+//! One semaphore of `workers` slots is the rig. A lockstep run takes one slot (lockstep runs are
+//! independent, each its own DUT, so they share the cores); a real-time or serial run takes all
+//! of them, so it runs alone: one clock, one port, no lockstep run stealing its core. The
+//! semaphore is fair, so campaigns run in the order they were submitted.
+//!
+//! The loops are synchronous and run on blocking threads; they talk to the async side only
+//! through their tap's bounded channels (`try_send`), so the HTTP side never blocks or jitters
+//! them, and they never await the store.
+
+pub mod live;
+
+use crate::rig::campaign;
+use crate::rig::lockstep::{RigError, RunEnd, RunResult};
+use crate::rig::spec::CampaignSpec;
+use crate::rig::tap::{RunTap, SeriesChunk};
+use crate::store::{CampaignId, CampaignStatus, RunId, Store};
+use live::LiveHub;
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::{Semaphore, mpsc};
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+
+/// Full chunks a run may get ahead of the store writer (each ~0.8 MB in memory).
+const CHUNK_BACKLOG: usize = 4;
+
+/// One run the queue will carry out: its stored id and its exact spec.
+pub type QueuedRun = (RunId, CampaignSpec);
+
+/// The queue. Cheap to clone.
+#[derive(Clone)]
+pub struct Runner {
+    inner: Arc<Inner>,
+}
+
+struct Inner {
+    store: Store,
+    workers: u32,
+    slots: Semaphore,
+    cancels: Mutex<HashSet<CampaignId>>,
+    /// Stop flags of the runs in progress, and whether each is exclusive (real time or serial).
+    running: Mutex<HashMap<RunId, (Arc<AtomicBool>, bool)>>,
+    live: LiveHub,
+    shutdown: CancellationToken,
+    tracker: TaskTracker,
+}
+
+impl Runner {
+    pub fn new(store: Store, workers: usize) -> Self {
+        let workers = workers.clamp(1, 64) as u32;
+        Self {
+            inner: Arc::new(Inner {
+                store,
+                workers,
+                slots: Semaphore::new(workers as usize),
+                cancels: Mutex::default(),
+                running: Mutex::default(),
+                live: LiveHub::default(),
+                shutdown: CancellationToken::new(),
+                tracker: TaskTracker::new(),
+            }),
+        }
+    }
+
+    pub fn workers(&self) -> usize {
+        self.inner.workers as usize
+    }
+
+    pub fn live(&self) -> &LiveHub {
+        &self.inner.live
+    }
+
+    /// Completes when the server starts shutting down (SSE streams end on it).
+    pub fn shutting_down(&self) -> tokio_util::sync::WaitForCancellationFuture<'_> {
+        self.inner.shutdown.cancelled()
+    }
+
+    pub fn is_shutting_down(&self) -> bool {
+        self.inner.shutdown.is_cancelled()
+    }
+
+    /// Queues campaign `id`'s runs (already stored as `queued`, in order).
+    pub fn submit(&self, id: CampaignId, runs: Vec<QueuedRun>, exclusive: bool) {
+        let parallel = if exclusive {
+            1
+        } else {
+            (self.inner.workers as usize).min(runs.len()).max(1)
+        };
+        let runner = self.clone();
+        self.inner
+            .tracker
+            .spawn(async move { runner.execute(id, runs, exclusive, parallel).await });
+    }
+
+    /// No further run of campaign `id` starts; runs in progress finish and are kept.
+    pub fn cancel(&self, id: CampaignId) {
+        if let Ok(mut c) = self.inner.cancels.lock() {
+            c.insert(id);
+        }
+    }
+
+    fn cancelled(&self, id: CampaignId) -> bool {
+        self.is_shutting_down()
+            || self
+                .inner
+                .cancels
+                .lock()
+                .map(|c| c.contains(&id))
+                .unwrap_or(false)
+    }
+
+    /// Graceful shutdown: no run starts any more; real-time and serial runs stop now (stored
+    /// `interrupted` with their data so far); lockstep runs get `grace` to finish, then stop
+    /// too. Returns once every campaign task has stored what it has.
+    pub async fn shutdown(&self, grace: Duration) {
+        self.inner.shutdown.cancel();
+        self.stop_runs(true);
+        self.inner.tracker.close();
+        if tokio::time::timeout(grace, self.inner.tracker.wait())
+            .await
+            .is_err()
+        {
+            self.stop_runs(false);
+            self.inner.tracker.wait().await;
+        }
+    }
+
+    fn stop_runs(&self, exclusive_only: bool) {
+        if let Ok(running) = self.inner.running.lock() {
+            for (stop, exclusive) in running.values() {
+                if *exclusive || !exclusive_only {
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+        }
+    }
+
+    async fn execute(
+        &self,
+        id: CampaignId,
+        runs: Vec<QueuedRun>,
+        exclusive: bool,
+        parallel: usize,
+    ) {
+        let store = &self.inner.store;
+        let _ = store
+            .set_campaign_status(id, CampaignStatus::Running, None)
+            .await;
+        let queue = Arc::new(Mutex::new(runs.into_iter()));
+        let mut lanes = tokio::task::JoinSet::new();
+        for _ in 0..parallel {
+            let (runner, queue) = (self.clone(), queue.clone());
+            lanes.spawn(async move { runner.lane(id, &queue, exclusive).await });
+        }
+        while lanes.join_next().await.is_some() {}
+        let (end, error) = if self.is_shutting_down() {
+            (CampaignStatus::Cancelled, Some("the server shut down"))
+        } else if self.cancelled(id) {
+            (CampaignStatus::Cancelled, None)
+        } else {
+            (CampaignStatus::Completed, None)
+        };
+        if end == CampaignStatus::Cancelled {
+            let _ = store.cancel_queued_runs(id).await;
+        }
+        let _ = store.set_campaign_status(id, end, error).await;
+        if let Ok(mut c) = self.inner.cancels.lock() {
+            c.remove(&id);
+        }
+    }
+
+    /// Takes the campaign's next run while there is one, each on a rig slot.
+    async fn lane(
+        &self,
+        id: CampaignId,
+        queue: &Mutex<std::vec::IntoIter<QueuedRun>>,
+        exclusive: bool,
+    ) {
+        let need = if exclusive { self.inner.workers } else { 1 };
+        loop {
+            if self.cancelled(id) {
+                return;
+            }
+            let permit = tokio::select! {
+                p = self.inner.slots.acquire_many(need) => match p {
+                    Ok(p) => p,
+                    Err(_) => return,
+                },
+                _ = self.inner.shutdown.cancelled() => return,
+            };
+            // Cancelled while waiting for the rig: start nothing.
+            if self.cancelled(id) {
+                return;
+            }
+            let next = queue.lock().map(|mut it| it.next()).unwrap_or(None);
+            let Some((run_id, spec)) = next else { return };
+            self.run_one(run_id, spec, exclusive).await;
+            drop(permit);
+        }
+    }
+
+    /// Carries out one run: marks it running, runs it on a blocking thread with its taps, and
+    /// stores the result (or the error).
+    async fn run_one(&self, run_id: RunId, spec: CampaignSpec, exclusive: bool) {
+        let store = &self.inner.store;
+        // Fails when the run was cancelled meanwhile: skip it.
+        if store.mark_run_running(run_id).await.is_err() {
+            return;
+        }
+        let stop = Arc::new(AtomicBool::new(false));
+        if let Ok(mut running) = self.inner.running.lock() {
+            running.insert(run_id, (stop.clone(), exclusive));
+        }
+        // A shutdown that began before the flag was registered still stops the run.
+        if self.is_shutting_down() && exclusive {
+            stop.store(true, Ordering::Relaxed);
+        }
+        let (live_tx, batcher) = self.inner.live.open(run_id);
+        let (chunk_tx, chunk_rx) = mpsc::channel::<SeriesChunk>(CHUNK_BACKLOG);
+        let writer = tokio::spawn(write_chunks(store.clone(), run_id, chunk_rx));
+        let tap = RunTap {
+            live: Some(live_tx),
+            chunks: Some(chunk_tx),
+            stop: Some(stop),
+        };
+        let result =
+            tokio::task::spawn_blocking(move || campaign::run_scenario_tapped(&spec, 0, tap)).await;
+        // The tap's senders went with the run: the writer stores what is queued and ends; only
+        // then may the result decide which chunks are still missing.
+        let _ = writer.await;
+        let status = self.store_result(run_id, result).await;
+        let _ = batcher.await;
+        self.inner.live.close(run_id, status);
+        if let Ok(mut running) = self.inner.running.lock() {
+            running.remove(&run_id);
+        }
+    }
+
+    async fn store_result(
+        &self,
+        run_id: RunId,
+        result: Result<Result<RunResult, RigError>, tokio::task::JoinError>,
+    ) -> &'static str {
+        let store = &self.inner.store;
+        match result {
+            Ok(Ok(r)) => match store.finish_run(run_id, &r).await {
+                Ok(()) => match r.end {
+                    RunEnd::Completed => "completed",
+                    RunEnd::LinkLost { .. } => "link_lost",
+                    RunEnd::Interrupted { .. } => "interrupted",
+                },
+                Err(e) => {
+                    let _ = store
+                        .fail_run(run_id, &format!("cannot store the result: {e}"))
+                        .await;
+                    "error"
+                }
+            },
+            Ok(Err(e)) => {
+                let _ = store.fail_run(run_id, &e.to_string()).await;
+                "error"
+            }
+            Err(e) => {
+                let _ = store
+                    .fail_run(run_id, &format!("the run panicked: {e}"))
+                    .await;
+                "error"
+            }
+        }
+    }
+}
+
+/// Stores the chunks a run sends while it runs. A chunk that fails to store is written again
+/// with the result, so a failure here loses nothing.
+async fn write_chunks(store: Store, run_id: RunId, mut chunks: mpsc::Receiver<SeriesChunk>) {
+    while let Some(chunk) = chunks.recv().await {
+        if let Err(e) = store.append_chunk(run_id, chunk).await {
+            eprintln!(
+                "wiprig: run {run_id}: chunk not stored during the run ({e}); it is stored with the result"
+            );
+        }
+    }
+}

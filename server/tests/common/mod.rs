@@ -1,0 +1,161 @@
+//! The test harness shared by the server's integration tests: the real `wiprig serve` binary on
+//! an ephemeral port with a temporary SQLite file, spoken to over plain HTTP/1.1.
+#![allow(dead_code)] // each test file uses its own part
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub struct Server {
+    pub child: Child,
+    pub addr: String,
+}
+
+impl Server {
+    pub fn start(db: &std::path::Path) -> Server {
+        Self::start_with(db, &[])
+    }
+
+    /// `wiprig serve --bind 127.0.0.1:0 --db DB ARGS...`, once it says where it listens.
+    pub fn start_with(db: &std::path::Path, args: &[&str]) -> Server {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
+            .args(["serve", "--bind", "127.0.0.1:0", "--db"])
+            .arg(db)
+            .args(args)
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn wiprig serve");
+        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+        let addr = loop {
+            let line = lines.next().expect("server output").unwrap();
+            if let Some(a) = line.split("http://").nth(1) {
+                break a.split_whitespace().next().unwrap().to_string();
+            }
+        };
+        std::thread::spawn(move || for _ in lines {});
+        Server { child, addr }
+    }
+
+    pub fn request(&self, method: &str, path: &str, body: Option<&str>) -> (u16, String) {
+        self.request_with(method, path, body, &[])
+    }
+
+    /// A request with extra header lines (`"Authorization: Bearer x"`).
+    pub fn request_with(
+        &self,
+        method: &str,
+        path: &str,
+        body: Option<&str>,
+        headers: &[&str],
+    ) -> (u16, String) {
+        let mut s = TcpStream::connect(&self.addr).unwrap();
+        let body = body.unwrap_or("");
+        let extra: String = headers.iter().map(|h| format!("{h}\r\n")).collect();
+        write!(
+            s,
+            "{method} {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n{extra}Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        )
+        .unwrap();
+        let mut raw = String::new();
+        s.read_to_string(&mut raw).unwrap();
+        let status = raw[9..12].parse().unwrap();
+        let body = raw
+            .split_once("\r\n\r\n")
+            .map(|(_, b)| b.to_string())
+            .unwrap_or_default();
+        (status, body)
+    }
+
+    pub fn json(&self, method: &str, path: &str, body: Option<&str>) -> (u16, serde_json::Value) {
+        let (status, body) = self.request(method, path, body);
+        (
+            status,
+            serde_json::from_str(&body).unwrap_or(serde_json::Value::Null),
+        )
+    }
+}
+
+impl Server {
+    /// Reads the Server-Sent Events at `path` until an `end` event or `timeout`: (event, data).
+    pub fn sse(&self, path: &str, timeout: Duration) -> Vec<(String, serde_json::Value)> {
+        let s = TcpStream::connect(&self.addr).unwrap();
+        s.set_read_timeout(Some(timeout)).unwrap();
+        let mut w = s.try_clone().unwrap();
+        write!(
+            w,
+            "GET {path} HTTP/1.1\r\nHost: x\r\nAccept: text/event-stream\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
+        let deadline = Instant::now() + timeout;
+        let mut events = Vec::new();
+        let (mut name, mut data) = (String::new(), String::new());
+        for line in BufReader::new(s).lines() {
+            let Ok(line) = line else { break };
+            // Chunked transfer encoding puts size lines between the event lines.
+            if let Some(v) = line.strip_prefix("event: ") {
+                name = v.to_string();
+            } else if let Some(v) = line.strip_prefix("data: ") {
+                data.push_str(v);
+            } else if line.is_empty() && !name.is_empty() {
+                let v = serde_json::from_str(&data).unwrap_or(serde_json::Value::Null);
+                let end = name == "end";
+                events.push((std::mem::take(&mut name), v));
+                data.clear();
+                if end {
+                    break;
+                }
+            }
+            if Instant::now() > deadline {
+                break;
+            }
+        }
+        events
+    }
+
+    /// SIGTERM, then the exit status.
+    pub fn terminate(&mut self) -> std::process::ExitStatus {
+        let pid = self.child.id().to_string();
+        Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .expect("kill -TERM");
+        self.child.wait().expect("wait for the server")
+    }
+}
+
+/// A config file in the temp dir with `text`; its path.
+pub fn temp_config(name: &str, text: &str) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!("wiprig-cfg-{}-{name}.toml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn temp_db(name: &str) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!("wiprig-api-{}-{name}.db", std::process::id()));
+    for ext in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{ext}", path.display()));
+    }
+    path
+}
+
+pub fn wait_done(server: &Server, id: i64) -> serde_json::Value {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let (status, v) = server.json("GET", &format!("/api/campaigns/{id}"), None);
+        assert_eq!(status, 200, "{v}");
+        if v["campaign"]["status"] == "completed" || v["campaign"]["status"] == "failed" {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "campaign did not finish: {v}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
