@@ -1,6 +1,7 @@
 //! `/api/campaigns`: create (from a preset or a spec; 202, runs in the background), list, get.
 //! Lockstep campaigns run on blocking worker threads; the HTTP side only reads the store.
 
+use super::openapi::{Created, ErrorBody};
 use super::{ApiError, AppState};
 use crate::config::{Limits, ServerConfig};
 use crate::rig::campaign;
@@ -26,15 +27,29 @@ pub fn router() -> Router<AppState> {
 }
 
 /// A request body: a preset by name, or a full spec, optionally with a link override.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
-struct CreateCampaign {
+pub(super) struct CreateCampaign {
+    /// A built-in campaign by name (see `GET /api/presets`).
     preset: Option<String>,
+    /// A full campaign spec (the JSON `wiprig run` takes).
+    #[schema(value_type = Option<Object>)]
     spec: Option<Value>,
+    /// Overrides the spec's link: `in-process`, `wire`, `pty`, or `serial:NAME[@BAUD]` of the
+    /// server's allowlist.
     link: Option<String>,
 }
 
-async fn create(
+#[utoipa::path(post, path = "/api/campaigns", tag = "campaigns", request_body = CreateCampaign,
+    security((), ("bearer" = [])),
+    responses((status = 202, description = "Stored and queued; poll `location`", body = Created,
+               headers(("location" = String, description = "The campaign's URL"))),
+              (status = 400, description = "The spec is invalid or over a limit; `error.field` names it", body = ErrorBody),
+              (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
+              (status = 413, description = "The body is over the size limit", body = ErrorBody),
+              (status = 415, description = "Not JSON", body = ErrorBody),
+              (status = 503, description = "The server is shutting down", body = ErrorBody)))]
+pub(super) async fn create(
     State(state): State<AppState>,
     body: Result<Json<CreateCampaign>, axum::extract::rejection::JsonRejection>,
 ) -> Result<impl IntoResponse, ApiError> {
@@ -200,7 +215,11 @@ async fn campaign_by_id(state: &AppState, id: &str) -> Result<crate::store::Camp
 
 /// `POST /api/campaigns/{id}/rerun`: the same spec and seeds again, as a new campaign (a replay:
 /// on the simulated links the runs are bit-identical; on others, a comparison).
-async fn rerun(
+#[utoipa::path(post, path = "/api/campaigns/{id}/rerun", tag = "campaigns",
+    params(("id" = i64, Path, description = "Campaign id")), security((), ("bearer" = [])),
+    responses((status = 202, description = "The same spec and seeds queued as a new campaign", body = Created),
+              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
+pub(super) async fn rerun(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
@@ -211,7 +230,12 @@ async fn rerun(
 
 /// `POST /api/campaigns/{id}/cancel`: no further run starts; the runs in progress finish
 /// (a lockstep run takes well under a second) and are kept.
-async fn cancel(
+#[utoipa::path(post, path = "/api/campaigns/{id}/cancel", tag = "campaigns",
+    params(("id" = i64, Path, description = "Campaign id")), security((), ("bearer" = [])),
+    responses((status = 202, description = "No further run starts; runs in progress finish and are kept", body = Object),
+              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody),
+              (status = 409, description = "The campaign has already ended", body = ErrorBody)))]
+pub(super) async fn cancel(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
@@ -233,17 +257,25 @@ async fn cancel(
     ))
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
-struct ListQuery {
+#[into_params(parameter_in = Query)]
+pub(super) struct ListQuery {
+    /// queued, running, completed, cancelled or failed.
     status: Option<String>,
+    /// A preset name.
     preset: Option<String>,
+    /// Firmware name, version, or `name version` of any of its runs.
     firmware: Option<String>,
+    /// From 1.
     page: Option<u32>,
+    /// 1..=500, default 50.
     per_page: Option<u32>,
 }
 
-async fn list(
+#[utoipa::path(get, path = "/api/campaigns", tag = "campaigns", params(ListQuery),
+    responses((status = 200, description = "A page of campaigns, newest first, with progress and pass counts", body = Object), (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody)))]
+pub(super) async fn list(
     State(state): State<AppState>,
     query: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<Value>, ApiError> {
@@ -279,7 +311,10 @@ async fn list(
     })?))
 }
 
-async fn get_one(
+#[utoipa::path(get, path = "/api/campaigns/{id}", tag = "campaigns",
+    params(("id" = i64, Path, description = "Campaign id")),
+    responses((status = 200, description = "The campaign (status, progress, spec) and its runs with their verdicts", body = Object), (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
+pub(super) async fn get_one(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {

@@ -3,6 +3,7 @@
 //! improvement where the metric has a better direction. What a CI job asks of two firmware
 //! builds.
 
+use super::openapi::ErrorBody;
 use super::{ApiError, AppState};
 use crate::store::RunId;
 use axum::extract::{Query, State};
@@ -16,10 +17,13 @@ pub fn router() -> Router<AppState> {
     Router::new().route("/compare", get(compare))
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
-struct CompareQuery {
+#[into_params(parameter_in = Query)]
+pub(super) struct CompareQuery {
+    /// `run:ID` or `campaign:ID` (the baseline).
     a: String,
+    /// `run:ID` or `campaign:ID` (the candidate).
     b: String,
     /// Relative change below which a difference is reported as "same" (default 1e-9).
     tolerance: Option<f64>,
@@ -122,7 +126,10 @@ async fn runs_of(state: &AppState, side: Side) -> Result<Vec<(String, RunId)>, A
     }
 }
 
-async fn compare(
+#[utoipa::path(get, path = "/api/compare", tag = "compare", params(CompareQuery),
+    responses((status = 200, description = "Metric-by-metric differences of b against a, each `same`, `regression`, `improvement` or `changed`", body = Object),
+              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
+pub(super) async fn compare(
     State(state): State<AppState>,
     query: Result<Query<CompareQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<Value>, ApiError> {

@@ -6,6 +6,7 @@
 //! once the run is over, then the stream closes. A queued run is waited for; a finished run
 //! answers `status` and `end` at once. The stream also ends when the server shuts down.
 
+use super::openapi::ErrorBody;
 use super::{ApiError, AppState};
 use crate::rig::series::CHANNELS;
 use crate::runner::live::LiveEvent;
@@ -28,7 +29,11 @@ pub fn router() -> Router<AppState> {
 /// How often a viewer of a queued run checks whether it has started.
 const QUEUED_POLL: Duration = Duration::from_millis(200);
 
-async fn live(
+#[utoipa::path(get, path = "/api/runs/{id}/live", tag = "runs",
+    params(("id" = i64, Path, description = "Run id")),
+    responses((status = 200, description = "Server-Sent Events: `status`, then `samples` ({channels, rows}, 50 rows per second of rig time) while it runs, `lagged` when this viewer fell behind, `end` ({status})", content_type = "text/event-stream", body = String),
+              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
+pub(super) async fn live(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {

@@ -9,6 +9,7 @@ mod compare;
 mod error;
 mod live;
 mod model;
+pub mod openapi;
 mod presets;
 mod runs;
 
@@ -59,11 +60,14 @@ pub fn router(state: AppState) -> Router {
         ));
     Router::new()
         .nest("/api", api)
+        .merge(openapi::router())
         .layer(DefaultBodyLimit::max(body_limit))
         .with_state(state)
 }
 
-async fn health() -> Json<Value> {
+#[utoipa::path(get, path = "/api/health", tag = "server",
+    responses((status = 200, description = "The server is up", body = openapi::Health)))]
+pub(crate) async fn health() -> Json<Value> {
     Json(json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") }))
 }
 

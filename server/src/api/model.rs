@@ -26,7 +26,10 @@ pub(crate) fn model_json(params: &Params) -> Option<Value> {
     }))
 }
 
-async fn model() -> Result<Json<Value>, (StatusCode, Json<Value>)> {
+#[utoipa::path(get, path = "/api/model", tag = "model",
+    responses((status = 200, description = "A, B, W of the linearization at upright, open-loop poles, parameters", body = Object),
+              (status = 422, description = "The eigenvalue iteration did not converge", body = super::openapi::ErrorBody)))]
+pub(super) async fn model() -> Result<Json<Value>, (StatusCode, Json<Value>)> {
     model_json(&Params::reference()).map(Json).ok_or_else(|| {
         let body =
             json!({"error": {"code": "numeric", "message": "eigenvalues of A did not converge"}});

@@ -10,7 +10,9 @@ pub fn router() -> Router<AppState> {
     Router::new().route("/presets", get(list))
 }
 
-async fn list() -> Json<Value> {
+#[utoipa::path(get, path = "/api/presets", tag = "campaigns",
+    responses((status = 200, description = "Name, description and full spec of each built-in campaign", body = [Object])))]
+pub(super) async fn list() -> Json<Value> {
     let items: Vec<Value> = PRESETS
         .iter()
         .map(|(name, about)| {

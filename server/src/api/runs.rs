@@ -1,6 +1,7 @@
 //! `/api/runs/{id}`: a run's record (metrics, criteria, timing, firmware), its series with
 //! server-side decimation that keeps peaks, and the full-rate CSV.
 
+use super::openapi::ErrorBody;
 use super::{ApiError, AppState};
 use crate::rig::series::CHANNELS;
 use crate::store::RunId;
@@ -25,7 +26,11 @@ fn run_id(id: &str) -> Result<RunId, ApiError> {
         .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a run id")))
 }
 
-async fn get_one(
+#[utoipa::path(get, path = "/api/runs/{id}", tag = "runs",
+    params(("id" = i64, Path, description = "Run id")),
+    responses((status = 200, description = "The run: status, verdict, metrics, timing, firmware, exact spec and seed; and its criteria verdicts", body = Object),
+              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
+pub(super) async fn get_one(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
@@ -39,12 +44,18 @@ async fn get_one(
     Ok(Json(json!({"run": run, "criteria": verdicts})))
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
-struct SeriesQuery {
+#[into_params(parameter_in = Query)]
+pub(super) struct SeriesQuery {
+    /// Comma-separated channel names (all when absent): t, phi, phi_dot, theta, theta_dot,
+    /// theta_hat, fd_true, fd_hat, td_true, td_hat, voltage, phi_ref.
     channels: Option<String>,
+    /// Window start, seconds of rig time.
     from: Option<f64>,
+    /// Window end (exclusive), seconds.
     to: Option<f64>,
+    /// Points per channel after min/max decimation (2..=100000, default 2000).
     max_points: Option<usize>,
 }
 
@@ -102,7 +113,11 @@ fn min_max(t: &[f64], v: &[f64], max_points: usize) -> (Vec<f64>, Vec<f64>) {
     (ot, ov)
 }
 
-async fn series(
+#[utoipa::path(get, path = "/api/runs/{id}/series", tag = "runs",
+    params(("id" = i64, Path, description = "Run id"), SeriesQuery),
+    responses((status = 200, description = "Per channel `t` and `v` arrays, min/max-decimated so peaks survive; `samples` counts the full-rate samples in the window", body = Object),
+              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
+pub(super) async fn series(
     State(state): State<AppState>,
     Path(id): Path<String>,
     query: Result<Query<SeriesQuery>, axum::extract::rejection::QueryRejection>,
@@ -152,7 +167,11 @@ async fn series(
     ))
 }
 
-async fn series_csv(
+#[utoipa::path(get, path = "/api/runs/{id}/series.csv", tag = "runs",
+    params(("id" = i64, Path, description = "Run id")),
+    responses((status = 200, description = "Every channel at full rate, one sample per line, a header row", content_type = "text/csv", body = String),
+              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
+pub(super) async fn series_csv(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {

@@ -85,12 +85,12 @@ impl TapState {
         let k = self.samples;
         self.samples += 1;
         if let Some(live) = &self.tap.live
-            && k % self.live_every == 0
+            && k.is_multiple_of(self.live_every)
             && live.try_send(*row).is_err()
         {
             self.live_dropped += 1;
         }
-        if self.samples % CHUNK_SAMPLES == 0
+        if self.samples.is_multiple_of(CHUNK_SAMPLES)
             && let Some(chunks) = &self.tap.chunks
         {
             let first_sample = self.samples - CHUNK_SAMPLES;

@@ -1,0 +1,100 @@
+//! `GET /api/openapi.json` (utoipa, from the handlers' own annotations) and Swagger UI at
+//! `/api/docs`, served from files vendored into the binary (no download at build or run time).
+
+use super::AppState;
+use axum::Router;
+use serde::Serialize;
+use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa::{Modify, OpenApi, ToSchema};
+use utoipa_swagger_ui::SwaggerUi;
+
+/// Every error: `{"error": {"code", "message", "field"?}}`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ErrorBody {
+    pub error: ErrorDetail,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ErrorDetail {
+    /// Machine-readable kind: invalid, not_found, conflict, unauthorized, shutting_down, store, ...
+    pub code: String,
+    /// What was wrong, for a person.
+    pub message: String,
+    /// The request field at fault (`scenarios[0].duration_s`, `link`, `id`, ...), when one is.
+    pub field: Option<String>,
+}
+
+/// `202 Accepted` of a campaign.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Created {
+    pub id: i64,
+    /// `/api/campaigns/{id}`
+    pub location: String,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Health {
+    /// `ok`
+    pub status: String,
+    pub version: String,
+}
+
+/// Declares the bearer scheme the mutating endpoints name.
+struct BearerAuth;
+
+impl Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+    }
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "wiprig",
+        description = "Hardware-in-the-loop rig for a wheeled inverted pendulum controller: campaigns, runs, series, live telemetry, comparisons. Mutating requests need `Authorization: Bearer <token>` when the server has a token configured.",
+    ),
+    paths(
+        super::health,
+        super::model::model,
+        super::presets::list,
+        super::campaigns::create,
+        super::campaigns::list,
+        super::campaigns::get_one,
+        super::campaigns::cancel,
+        super::campaigns::rerun,
+        super::runs::get_one,
+        super::runs::series,
+        super::runs::series_csv,
+        super::live::live,
+        super::compare::compare,
+        openapi_json,
+    ),
+    components(schemas(ErrorBody, ErrorDetail, Created, Health)),
+    modifiers(&BearerAuth),
+    tags(
+        (name = "server"), (name = "model"), (name = "campaigns"), (name = "runs"), (name = "compare"),
+    ),
+)]
+pub struct ApiDoc;
+
+/// The document served at `/api/openapi.json`.
+pub fn document() -> utoipa::openapi::OpenApi {
+    ApiDoc::openapi()
+}
+
+/// Declared only for the document (the route itself is Swagger UI's).
+#[utoipa::path(get, path = "/api/openapi.json", tag = "server",
+    responses((status = 200, description = "This OpenAPI document", body = Object)))]
+#[allow(dead_code)]
+fn openapi_json() {}
+
+/// Swagger UI at `/api/docs` and the document at `/api/openapi.json` (mounted at the top level:
+/// Swagger UI registers the paths as given).
+pub fn router() -> Router<AppState> {
+    Router::new().merge(SwaggerUi::new("/api/docs").url("/api/openapi.json", document()))
+}
