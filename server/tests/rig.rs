@@ -189,10 +189,13 @@ fn campaign_specs_reject_bad_values_naming_the_field() {
         }
     );
     assert!(
-        open_link(&LinkKind::Serial {
-            path: "/nonexistent/tty".into(),
-            baud: 9600
-        })
+        open_link(
+            &LinkKind::Serial {
+                path: "/nonexistent/tty".into(),
+                baud: 9600
+            },
+            "rust"
+        )
         .is_err()
     );
 }

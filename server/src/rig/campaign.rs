@@ -14,7 +14,7 @@ use wiprig_plant_emulator::Params;
 /// The in-process firmware is designed on the reference parameters, whatever robot the rig
 /// emulates: a campaign that varies the plant tests the firmware's robustness to model error,
 /// as a real build would meet it.
-pub fn open_link(kind: &LinkKind) -> Result<Box<dyn Link>, RigError> {
+pub fn open_link(kind: &LinkKind, firmware: &str) -> Result<Box<dyn Link>, RigError> {
     let session = || {
         reference::session(&Params::reference(), &BuildOptions::default()).map_err(|e| {
             RigError::Link(super::link::LinkError::Open(format!(
@@ -25,7 +25,14 @@ pub fn open_link(kind: &LinkKind) -> Result<Box<dyn Link>, RigError> {
     Ok(match kind {
         LinkKind::InProcess => Box::new(InProcessLink::new(session()?)),
         LinkKind::Wire => Box::new(WireLink::new(session()?)),
-        LinkKind::Pty => Box::new(PtyLink::spawn(&FirmwareCommand::rust_firmware())?),
+        LinkKind::Pty => {
+            let command = FirmwareCommand::named(firmware).ok_or_else(|| {
+                RigError::Link(super::link::LinkError::Open(format!(
+                    "unknown firmware `{firmware}`"
+                )))
+            })?;
+            Box::new(PtyLink::spawn(&command)?)
+        }
         LinkKind::Serial { path, baud } => Box::new(SerialLink::open(path, *baud)?),
     })
 }
@@ -68,7 +75,7 @@ pub fn run_scenario_tapped(
 ) -> Result<RunResult, RigError> {
     spec.validate()?;
     check_link_budget(spec)?;
-    let mut link = open_link(&spec.link)?;
+    let mut link = open_link(&spec.link, spec.firmware_of(index))?;
     match spec.timing.mode {
         TimingMode::Lockstep => lockstep::run_tapped(spec, index, link.as_mut(), tap),
         TimingMode::Realtime => super::realtime::run_tapped(spec, index, link.as_mut(), tap),

@@ -3,7 +3,7 @@
 use super::spec::CampaignSpec;
 
 /// Names and one-line descriptions of the presets.
-pub const PRESETS: [(&str, &str); 2] = [
+pub const PRESETS: [(&str, &str); 3] = [
     (
         "paper-a",
         "static force staircase: 0.5 kg weights every 6.5 s at d, HFMC off (paper Figs. 8-9)",
@@ -12,6 +12,10 @@ pub const PRESETS: [(&str, &str); 2] = [
         "paper-b",
         "a 50 N, 1 s human push at d, HFMC off vs on (paper Fig. 10)",
     ),
+    (
+        "firmware-compare",
+        "paper-b's HFMC-on push against the Rust and the fixed-point C firmware, both processes on the pty link",
+    ),
 ];
 
 /// The preset's campaign spec as JSON text (what `wiprig run paper-b` runs).
@@ -19,6 +23,7 @@ pub fn preset_json(name: &str) -> Option<&'static str> {
     match name {
         "paper-a" => Some(PAPER_A),
         "paper-b" => Some(PAPER_B),
+        "firmware-compare" => Some(FIRMWARE_COMPARE),
         _ => None,
     }
 }
@@ -78,3 +83,59 @@ const PAPER_B: &str = r#"{
     }
   ]
 }"#;
+
+/// The same push against both firmware builds, each a process on a pseudo-terminal as the
+/// TMS320 sits on its UART: same verdicts expected; the estimation statistics differ by what
+/// fixed-point quantization costs. Needs `make -C firmware/c` (or `$WIPRIG_FIRMWARE_C`).
+const FIRMWARE_COMPARE: &str = r#"{
+  "name": "firmware-compare",
+  "description": "paper-b's HFMC-on push (50 N, 1 s half-sine at d) against the float Rust firmware and the fixed-point C firmware, both over the pty link.",
+  "seed": 2,
+  "link": "pty",
+  "controller": {"hfmc": true, "h": -0.4, "dead_zone_n": [5.0, 15.0]},
+  "scenarios": [
+    {
+      "name": "rust",
+      "firmware": "rust",
+      "duration_s": 60.0,
+      "disturbance": {"segments": [{"type": "half_sine", "start_s": 1.0, "duration_s": 1.0, "peak_n": 50.0}]},
+      "criteria": [
+        {"metric": "tilt_bound_held", "op": "==", "limit": 1},
+        {"metric": "max_tilt_rad", "op": "<=", "limit": 0.35},
+        {"metric": "final_phi_rad", "op": "<=", "limit": -5.0},
+        {"metric": "final_phi_rad", "op": ">=", "limit": -15.0}
+      ]
+    },
+    {
+      "name": "c",
+      "firmware": "c",
+      "duration_s": 60.0,
+      "disturbance": {"segments": [{"type": "half_sine", "start_s": 1.0, "duration_s": 1.0, "peak_n": 50.0}]},
+      "criteria": [
+        {"metric": "tilt_bound_held", "op": "==", "limit": 1},
+        {"metric": "max_tilt_rad", "op": "<=", "limit": 0.35},
+        {"metric": "final_phi_rad", "op": "<=", "limit": -5.0},
+        {"metric": "final_phi_rad", "op": ">=", "limit": -15.0}
+      ]
+    }
+  ]
+}"#;
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_preset_parses_and_validates() {
+        for (name, _) in super::PRESETS {
+            let spec = super::preset(name).unwrap();
+            assert_eq!(spec.name, name);
+        }
+    }
+
+    #[test]
+    fn firmware_compare_names_both_builds_on_the_pty_link() {
+        let spec = super::preset("firmware-compare").unwrap();
+        assert_eq!(spec.firmware_of(0), "rust");
+        assert_eq!(spec.firmware_of(1), "c");
+        assert_eq!(spec.link, crate::rig::link::LinkKind::Pty);
+    }
+}

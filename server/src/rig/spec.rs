@@ -214,7 +214,16 @@ pub struct ScenarioSpec {
     /// Multiplies every disturbance force (a sweep's `push_scale`).
     #[serde(default = "one")]
     pub push_scale: f64,
+    /// Which firmware build this scenario tests (overrides the campaign's): one of
+    /// [`FIRMWARES`]; a campaign naming both compares them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub firmware: Option<String>,
 }
+
+/// Firmware builds the rig can launch: `rust` (the `wiprig-firmware` binary, or the same code
+/// in-process on the simulated links) and `c` (the fixed-point C build, `firmware/c/`, a
+/// process on the `pty` link exactly as the TMS320 sits on a UART).
+pub const FIRMWARES: [&str; 2] = ["rust", "c"];
 
 fn one() -> f64 {
     1.0
@@ -251,6 +260,9 @@ pub struct CampaignSpec {
     pub timing: TimingSpec,
     #[serde(default)]
     pub controller: ControllerSpec,
+    /// The firmware every scenario tests unless it names its own (default `rust`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub firmware: Option<String>,
     pub scenarios: Vec<ScenarioSpec>,
     /// Repeat the scenarios over a parameter grid and/or Monte Carlo draws.
     #[serde(default)]
@@ -283,6 +295,40 @@ impl CampaignSpec {
         Ok(spec)
     }
 
+    /// The firmware scenario `index` tests: its own, else the campaign's, else `rust`.
+    pub fn firmware_of(&self, index: usize) -> &str {
+        self.scenarios
+            .get(index)
+            .and_then(|s| s.firmware.as_deref())
+            .or(self.firmware.as_deref())
+            .unwrap_or("rust")
+    }
+
+    /// A firmware name is known and can run on the campaign's link.
+    fn validate_firmware(&self, field: &str, name: Option<&str>) -> Result<(), SpecError> {
+        let Some(name) = name else { return Ok(()) };
+        if !FIRMWARES.contains(&name) {
+            return Err(bad(
+                field,
+                format!(
+                    "unknown firmware `{name}` (known: {})",
+                    FIRMWARES.join(", ")
+                ),
+            ));
+        }
+        match &self.link {
+            LinkKind::Serial { .. } => Err(bad(
+                field,
+                "on a serial link the board runs its own firmware: leave `firmware` out",
+            )),
+            LinkKind::InProcess | LinkKind::Wire if name != "rust" => Err(bad(
+                field,
+                format!("the `{name}` firmware runs as a process: use the pty link"),
+            )),
+            _ => Ok(()),
+        }
+    }
+
     pub fn validate(&self) -> Result<(), SpecError> {
         if self.name.trim().is_empty() {
             return Err(bad("name", "must not be empty"));
@@ -307,6 +353,7 @@ impl CampaignSpec {
             ));
         }
         self.controller.validate("controller")?;
+        self.validate_firmware("firmware", self.firmware.as_deref())?;
         self.sweep.validate()?;
         if self.scenarios.is_empty() {
             return Err(bad("scenarios", "at least one scenario is needed"));
@@ -336,6 +383,7 @@ impl CampaignSpec {
                 ));
             }
             s.controller.validate(&format!("{path}.controller"))?;
+            self.validate_firmware(&format!("{path}.firmware"), s.firmware.as_deref())?;
             if !(s.push_scale.is_finite() && (0.0..=100.0).contains(&s.push_scale)) {
                 return Err(bad(
                     format!("{path}.push_scale"),

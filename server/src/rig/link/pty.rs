@@ -162,25 +162,50 @@ pub struct FirmwareCommand {
 }
 
 impl FirmwareCommand {
+    /// A firmware build by its spec name (`rust` or `c`, see `spec::FIRMWARES`).
+    pub fn named(name: &str) -> Option<Self> {
+        match name {
+            "rust" => Some(Self::rust_firmware()),
+            "c" => Some(Self::c_firmware()),
+            _ => None,
+        }
+    }
+
     /// The Rust firmware binary: `$WIPRIG_FIRMWARE`, else `wiprig-firmware` next to the running
     /// executable (or one directory up, where cargo puts binaries relative to test executables),
     /// else from `PATH`.
     pub fn rust_firmware() -> Self {
-        if let Some(p) = std::env::var_os("WIPRIG_FIRMWARE") {
+        Self::find("WIPRIG_FIRMWARE", "wiprig-firmware", &[])
+    }
+
+    /// The fixed-point C firmware: `$WIPRIG_FIRMWARE_C`, else `wiprig-fw-c` next to the running
+    /// executable, else `firmware/c/build/wiprig-fw-c` of the source tree the executable was
+    /// built in (`make -C firmware/c` puts it there), else from `PATH`.
+    pub fn c_firmware() -> Self {
+        Self::find("WIPRIG_FIRMWARE_C", "wiprig-fw-c", &["firmware/c/build"])
+    }
+
+    fn find(var: &str, name: &str, in_tree: &[&str]) -> Self {
+        if let Some(p) = std::env::var_os(var) {
             return Self {
                 program: p.into(),
                 args: vec![],
             };
         }
-        let name = "wiprig-firmware";
-        let beside = std::env::current_exe().ok().and_then(|exe| {
+        let found = std::env::current_exe().ok().and_then(|exe| {
             let dir = exe.parent()?.to_path_buf();
-            [dir.join(name), dir.parent()?.join(name)]
-                .into_iter()
-                .find(|p| p.is_file())
+            let mut candidates = vec![dir.join(name)];
+            // target/{debug,release}[/deps]/exe: the tree is two or three levels up.
+            for up in dir.ancestors().skip(1).take(3) {
+                candidates.push(up.join(name));
+                for sub in in_tree {
+                    candidates.push(up.join(sub).join(name));
+                }
+            }
+            candidates.into_iter().find(|p| p.is_file())
         });
         Self {
-            program: beside.unwrap_or_else(|| name.into()),
+            program: found.unwrap_or_else(|| name.into()),
             args: vec![],
         }
     }
