@@ -396,6 +396,33 @@ fn bad_requests_are_4xx_naming_the_field_and_the_server_stays_healthy() {
             400,
             "sweep",
         ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "link": "pty", "firmware": "../../bin/sh", "scenarios": [{"name": "s", "duration_s": 1}]}}"#,
+            ),
+            400,
+            "firmware",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "link": "in-process", "scenarios": [{"name": "s", "duration_s": 1, "firmware": "c"}]}}"#,
+            ),
+            400,
+            "scenarios[0].firmware",
+        ),
+        (
+            "POST",
+            "/api/campaigns",
+            Some(
+                r#"{"spec": {"name": "x", "link": "pty", "scenarios": [{"name": "s", "duration_s": 1, "firmware": 3}]}}"#,
+            ),
+            400,
+            "scenarios[0].firmware",
+        ),
     ];
     for (method, path, body, want, field) in cases {
         let (status, v) = server.json(method, path, *body);
