@@ -8,3 +8,4 @@ pub mod rig;
 pub mod runner;
 pub mod simulate;
 pub mod store;
+pub mod web;

@@ -361,3 +361,11 @@ fn run_exits_2_on_a_bad_campaign_naming_the_field() {
     let out = wiprig(&["presets"]);
     assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("paper-b"));
 }
+
+#[test]
+fn run_firmware_c_needs_the_pty_link_and_exits_2_naming_the_field() {
+    let out = wiprig(&["run", "paper-b", "--link", "in-process", "--firmware", "c"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("firmware") && err.contains("pty"), "{err}");
+}

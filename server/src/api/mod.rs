@@ -61,6 +61,7 @@ pub fn router(state: AppState) -> Router {
     Router::new()
         .nest("/api", api)
         .merge(openapi::router())
+        .merge(crate::web::router())
         .layer(DefaultBodyLimit::max(body_limit))
         .with_state(state)
 }

@@ -19,6 +19,10 @@ pub struct RunArgs {
     /// Override the link: in-process, wire, pty, serial:PATH[@BAUD].
     #[arg(long)]
     link: Option<LinkKind>,
+    /// Test this firmware build in every scenario (`rust`, or `c`: the fixed-point C build,
+    /// on the pty link).
+    #[arg(long, value_parser = ["rust", "c"])]
+    firmware: Option<String>,
     /// Override the timing mode.
     #[arg(long, value_parser = ["lockstep", "realtime"])]
     mode: Option<String>,
@@ -65,6 +69,12 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
     };
     if let Some(link) = &args.link {
         spec.link = link.clone();
+    }
+    if let Some(firmware) = &args.firmware {
+        spec.firmware = Some(firmware.clone());
+        for s in &mut spec.scenarios {
+            s.firmware = None;
+        }
     }
     if let Some(mode) = &args.mode {
         spec.timing.mode = if mode == "realtime" {

@@ -1,0 +1,293 @@
+// uPlot wrappers: time plots (with limit lines and shaded bands), grouped bars and a histogram.
+// Every plot registers itself in `window.wiprig.plots` under a name, so a test (or a curious
+// engineer in the console) can read what is drawn.
+
+/* global uPlot */
+
+export const COLORS = {
+  blue: "#1f5fbf",
+  orange: "#d9730d",
+  green: "#2e7d32",
+  red: "#c62828",
+  purple: "#6a3d9a",
+  grey: "#666",
+  band: "rgba(198, 40, 40, 0.10)",
+};
+
+const hook = () => (window.wiprig ||= { plots: {}, ready: null, events: [] });
+
+function register(name, u) {
+  hook().plots[name] = u;
+}
+
+function unregister(name, u) {
+  if (hook().plots[name] === u) delete hook().plots[name];
+}
+
+/** Resizes a plot with its container (a laptop screen or a wide monitor). */
+function autosize(u, el, height) {
+  const ro = new ResizeObserver(() => {
+    const w = Math.max(320, Math.floor(el.clientWidth));
+    if (Math.abs(w - u.width) > 1) u.setSize({ width: w, height });
+  });
+  ro.observe(el);
+  return ro;
+}
+
+const axisFont = "12px system-ui, sans-serif";
+const labelFont = "bold 12px system-ui, sans-serif";
+
+function axis(label, extra) {
+  return {
+    label,
+    font: axisFont,
+    labelFont,
+    stroke: "#222",
+    grid: { stroke: "#e3e3e3", width: 1 },
+    ticks: { stroke: "#bbb", width: 1 },
+    ...extra,
+  };
+}
+
+/**
+ * A time plot of some channels, a series per channel, plus horizontal limit lines.
+ *
+ * opts: { name, title, yLabel, series: [{channel, label, stroke, dash}],
+ *         limits: [{label, value, stroke, shade: "above"|"below"}], height, onZoom(from, to),
+ *         syncKey }
+ * Returns { u, el, setSeries(channels), setRows(t, columns), destroy() }.
+ */
+export function timePlot(container, opts) {
+  const height = opts.height || 260;
+  const el = document.createElement("div");
+  el.className = "plot";
+  el.dataset.plot = opts.name;
+  container.append(el);
+  const limits = opts.limits || [];
+  const series = [
+    { label: "t [s]", value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
+    ...opts.series.map((s) => ({
+      label: s.label,
+      stroke: s.stroke,
+      width: s.width || 1.5,
+      dash: s.dash,
+      spanGaps: true,
+      points: { show: false },
+    })),
+    ...limits.map((l) => ({
+      label: l.label,
+      stroke: l.stroke || COLORS.red,
+      width: 1.5,
+      dash: [6, 4],
+      spanGaps: true,
+      points: { show: false },
+      fill: l.shade ? COLORS.band : undefined,
+      fillTo: l.shade === "above" ? (u) => u.scales.y.max : l.shade === "below" ? (u) => u.scales.y.min : undefined,
+    })),
+  ];
+  const u = new uPlot(
+    {
+      title: opts.title,
+      width: Math.max(320, container.clientWidth || 800),
+      height,
+      scales: { x: { time: false } },
+      series,
+      axes: [axis("time [s]"), axis(opts.yLabel, { size: 60 })],
+      cursor: {
+        drag: { x: true, y: false, setScale: !opts.onZoom },
+        sync: opts.syncKey ? { key: opts.syncKey } : undefined,
+      },
+      legend: { live: true },
+      hooks: {
+        setSelect: [
+          (u) => {
+            if (!opts.onZoom || u.select.width < 3) return;
+            const from = u.posToVal(u.select.left, "x");
+            const to = u.posToVal(u.select.left + u.select.width, "x");
+            u.setSelect({ left: 0, top: 0, width: 0, height: 0 }, false);
+            opts.onZoom(from, to);
+          },
+        ],
+      },
+    },
+    [[], ...series.slice(1).map(() => [])],
+    el,
+  );
+  if (opts.onZoom) {
+    // uPlot's double-click resets to the data it holds; ours asks for the whole run again.
+    u.over.addEventListener("dblclick", () => opts.onZoom(null, null));
+  }
+  register(opts.name, u);
+  const ro = autosize(u, container, height);
+
+  /** Adds the limit lines (a value at the first and last x: spanGaps draws the line). */
+  function withLimits(aligned) {
+    const n = aligned[0].length;
+    for (const l of limits) {
+      const col = new Array(n).fill(null);
+      if (n > 0) {
+        col[0] = l.value;
+        col[n - 1] = l.value;
+      }
+      aligned.push(col);
+    }
+    return aligned;
+  }
+
+  return {
+    u,
+    el,
+    /** From the series endpoint: {channel: {t: [...], v: [...]}} (each channel its own times). */
+    setSeries(channels) {
+      const tables = opts.series.map((s) => {
+        const c = channels[s.channel] || { t: [], v: [] };
+        return [c.t, c.v];
+      });
+      const aligned = tables.length === 1 ? [tables[0][0].slice(), tables[0][1].slice()] : uPlot.join(tables);
+      u.setData(withLimits(aligned.map((a) => Array.from(a))));
+    },
+    /** From shared rows (the live stream): one time column and a column per series. */
+    setRows(t, columns) {
+      u.setData(withLimits([t, ...opts.series.map((s) => columns[s.channel] || [])]));
+    },
+    destroy() {
+      ro.disconnect();
+      unregister(opts.name, u);
+      u.destroy();
+    },
+  };
+}
+
+/**
+ * Grouped bars over categories (paper Fig. 9: per step true / mean / std). Each group of bars
+ * sits at a category index; the bars of a group are offset within it.
+ *
+ * opts: { name, title, categories: [label], xLabel,
+ *         groups: [{label, values, stroke, fill, scale: "y"|"y2"}], yLabel, y2Label }
+ */
+export function barPlot(container, opts) {
+  const height = opts.height || 280;
+  const el = document.createElement("div");
+  el.className = "plot";
+  el.dataset.plot = opts.name;
+  container.append(el);
+  const k = opts.groups.length;
+  const spacing = 0.8 / k;
+  const xs = [];
+  const cols = opts.groups.map(() => []);
+  opts.categories.forEach((_, i) => {
+    opts.groups.forEach((g, j) => {
+      xs.push(i + 1 + (j - (k - 1) / 2) * spacing);
+      cols.forEach((c, jj) => c.push(jj === j ? g.values[i] : null));
+    });
+  });
+  const bars = uPlot.paths.bars({ size: [0.9, 80], align: 0 });
+  const hasY2 = opts.groups.some((g) => g.scale === "y2");
+  const u = new uPlot(
+    {
+      title: opts.title,
+      width: Math.max(320, container.clientWidth || 800),
+      height,
+      scales: {
+        x: { time: false, range: [0.5, opts.categories.length + 0.5] },
+        y: { range: (u, min, max) => [Math.min(0, min), max * 1.1 || 1] },
+        y2: { range: (u, min, max) => [0, max * 1.2 || 1] },
+      },
+      series: [
+        { label: opts.xLabel || "category", value: (u, v) => (v == null ? "—" : opts.categories[Math.round(v) - 1] ?? "") },
+        ...opts.groups.map((g) => ({
+          label: g.label,
+          stroke: g.stroke,
+          fill: g.fill,
+          width: 1,
+          scale: g.scale || "y",
+          paths: bars,
+          points: { show: false },
+        })),
+      ],
+      axes: [
+        axis(opts.xLabel, {
+          splits: () => opts.categories.map((_, i) => i + 1),
+          values: (u, splits) => splits.map((s) => opts.categories[s - 1] ?? ""),
+          grid: { show: false },
+        }),
+        axis(opts.yLabel, { size: 60 }),
+        ...(hasY2 ? [axis(opts.y2Label, { scale: "y2", side: 1, size: 60, grid: { show: false } })] : []),
+      ],
+      cursor: { drag: { x: false, y: false } },
+    },
+    [xs, ...cols],
+    el,
+  );
+  register(opts.name, u);
+  const ro = autosize(u, container, height);
+  return {
+    u,
+    el,
+    destroy() {
+      ro.disconnect();
+      unregister(opts.name, u);
+      u.destroy();
+    },
+  };
+}
+
+/**
+ * A histogram over labelled bins (counts on a log axis: the tail of a jitter distribution is a
+ * few periods among thousands).
+ * opts: { name, title, labels: [bin label], counts: [n], xLabel, yLabel, stroke, fill }
+ */
+export function histogramPlot(container, opts) {
+  const height = opts.height || 280;
+  const el = document.createElement("div");
+  el.className = "plot";
+  el.dataset.plot = opts.name;
+  container.append(el);
+  const xs = opts.labels.map((_, i) => i);
+  const ys = opts.counts.map((c) => (c > 0 ? c : null));
+  const u = new uPlot(
+    {
+      title: opts.title,
+      width: Math.max(320, container.clientWidth || 800),
+      height,
+      scales: {
+        x: { time: false, range: [-0.5, opts.labels.length - 0.5] },
+        // From 0.5 so that a bin of one period still shows as a bar.
+        y: { distr: 3, log: 10, range: (u, min, max) => [0.5, Math.max(10, max * 2)] },
+      },
+      series: [
+        { label: opts.xLabel, value: (u, v) => (v == null ? "—" : opts.labels[Math.round(v)] ?? "") },
+        {
+          label: "periods",
+          stroke: opts.stroke || COLORS.blue,
+          fill: opts.fill || "rgba(31, 95, 191, 0.35)",
+          width: 1,
+          paths: uPlot.paths.bars({ size: [0.8, 100], align: 0 }),
+          points: { show: false },
+        },
+      ],
+      axes: [
+        axis(opts.xLabel, {
+          splits: () => xs,
+          values: (u, splits) => splits.map((s) => opts.labels[s] ?? ""),
+          grid: { show: false },
+        }),
+        axis(opts.yLabel, { size: 60 }),
+      ],
+      cursor: { drag: { x: false, y: false } },
+    },
+    [xs, ys],
+    el,
+  );
+  register(opts.name, u);
+  const ro = autosize(u, container, height);
+  return {
+    u,
+    el,
+    destroy() {
+      ro.disconnect();
+      unregister(opts.name, u);
+      u.destroy();
+    },
+  };
+}

@@ -1,0 +1,137 @@
+// Small helpers shared by the views: the API client, a DOM builder (text only, never HTML from
+// data), number/date/unit formatting.
+
+/** An API failure, carrying the server's `{"error": {code, message, field}}`. */
+export class ApiError extends Error {
+  constructor(status, body) {
+    const e = body && body.error;
+    const text = e ? (e.field ? `${e.field}: ${e.message}` : e.message) : `HTTP ${status}`;
+    super(text);
+    this.status = status;
+    this.code = e && e.code;
+    this.field = e && e.field;
+  }
+}
+
+const TOKEN_KEY = "wiprig.token";
+/** The bearer token for requests that change something (a server with `token` configured). */
+export const token = {
+  get: () => sessionStorage.getItem(TOKEN_KEY) || "",
+  set: (t) => (t ? sessionStorage.setItem(TOKEN_KEY, t) : sessionStorage.removeItem(TOKEN_KEY)),
+};
+
+/** GET (or `method`) a JSON endpoint; throws ApiError on a non-2xx answer. */
+export async function api(path, { method = "GET", body, signal } = {}) {
+  const init = { method, headers: { Accept: "application/json" }, signal };
+  if (method !== "GET" && token.get()) init.headers.Authorization = `Bearer ${token.get()}`;
+  if (body !== undefined) {
+    init.headers["Content-Type"] = "application/json";
+    init.body = typeof body === "string" ? body : JSON.stringify(body);
+  }
+  const res = await fetch(path, init);
+  let data = null;
+  const text = await res.text();
+  if (text) {
+    try {
+      data = JSON.parse(text);
+    } catch {
+      data = null;
+    }
+  }
+  if (!res.ok) throw new ApiError(res.status, data);
+  return data;
+}
+
+/** Builds an element: h("a", {href: "#/"}, "text", child, ...). `on*` attributes are listeners. */
+export function h(tag, attrs, ...children) {
+  const el = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === undefined || v === null || v === false) continue;
+    if (k.startsWith("on") && typeof v === "function") el.addEventListener(k.slice(2), v);
+    else if (k === "class") el.className = v;
+    else if (k === "dataset") Object.assign(el.dataset, v);
+    else if (v === true) el.setAttribute(k, "");
+    else el.setAttribute(k, String(v));
+  }
+  for (const c of children.flat(Infinity)) {
+    if (c === undefined || c === null || c === false) continue;
+    el.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return el;
+}
+
+/** A number with `digits` significant figures, no exponent for everyday magnitudes. */
+export function num(v, digits = 4) {
+  if (v === null || v === undefined) return "—";
+  if (typeof v === "boolean") return v ? "yes" : "no";
+  if (typeof v !== "number") return String(v);
+  if (!Number.isFinite(v)) return String(v);
+  if (Number.isInteger(v) && Math.abs(v) < 1e9) return String(v);
+  const a = Math.abs(v);
+  if (a !== 0 && (a < 1e-3 || a >= 1e7)) return v.toExponential(digits - 1);
+  return String(Number(v.toPrecision(digits)));
+}
+
+/** A stored RFC 3339 time in the reader's locale, or a dash. */
+export function date(iso) {
+  if (!iso) return "—";
+  const d = new Date(iso);
+  if (Number.isNaN(d.getTime())) return iso;
+  return d.toLocaleString(undefined, {
+    year: "numeric", month: "short", day: "2-digit",
+    hour: "2-digit", minute: "2-digit", second: "2-digit",
+  });
+}
+
+/** Seconds between two stored times, as text. */
+export function elapsed(from, to) {
+  if (!from || !to) return "—";
+  const s = (new Date(to) - new Date(from)) / 1000;
+  return Number.isFinite(s) ? `${num(s, 3)} s` : "—";
+}
+
+/** The unit of a metric, from the DESIGN.md naming convention (its suffix). */
+export function unitOf(metric) {
+  const m = String(metric);
+  const table = [
+    [/_deg$/, "°"], [/_rad$/, "rad"], [/_nm$/, "N·m"], [/_n$/, "N"], [/_us$/, "µs"],
+    [/_s$/, "s"], [/_v$/, "V"], [/_rel$/, "(ratio)"], [/fraction$/, "(fraction)"],
+    [/^samples$|^overruns$|^frames_lost$|^crc_errors$|^late_replies$|_samples$/, "(count)"],
+    [/held$|^fell$/, "(0/1)"],
+  ];
+  for (const [re, u] of table) if (re.test(m)) return u;
+  return "";
+}
+
+/** "value unit" for a metric. */
+export function withUnit(metric, v) {
+  const u = unitOf(metric);
+  const text = num(v);
+  if (!u || u.startsWith("(") || text === "—") return text;
+  return u === "°" ? `${text}°` : `${text} ${u}`;
+}
+
+const OPS = { "<=": "≤", ">=": "≥", "==": "=", "!=": "≠", "<": "<", ">": ">" };
+/** The criterion operator as a reader writes it. */
+export const opSymbol = (op) => OPS[op] || op;
+
+/** A status or verdict badge. */
+export function badge(text, kind) {
+  return h("span", { class: `badge badge-${kind || text}` }, text);
+}
+
+/** The badge of a run's verdict (`passed`: true, false or null). */
+export function verdictBadge(passed, status) {
+  if (passed === true) return badge("pass", "pass");
+  if (passed === false) return badge("fail", "fail");
+  return badge(status || "no verdict", status === "running" ? "running" : "none");
+}
+
+export const TERMINAL_CAMPAIGN = new Set(["completed", "cancelled", "failed"]);
+export const TERMINAL_RUN = new Set(["completed", "interrupted", "link_lost", "error", "cancelled"]);
+
+/** The query part of the location hash (`#/compare?a=run:1` -> URLSearchParams). */
+export function hashQuery() {
+  const i = location.hash.indexOf("?");
+  return new URLSearchParams(i < 0 ? "" : location.hash.slice(i + 1));
+}
