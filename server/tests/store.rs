@@ -206,6 +206,9 @@ async fn a_campaign_round_trips_and_survives_a_reopen() {
             .filter(|r| r.1.as_ref().unwrap().passed)
             .count()
     );
+    assert_eq!(c.runs_failed + c.runs_passed, 2);
+    assert_eq!(c.runs_errored, 0);
+    assert_eq!(c.firmware, ["wiprig-rs 0.1.0"]);
     assert_eq!(c.preset.as_deref(), Some("paper-b"));
     assert_eq!(c.spec, serde_json::to_value(&spec).unwrap());
     assert!(c.started_at.is_some() && c.finished_at.is_some());

@@ -51,7 +51,13 @@ const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id) AS runs_total, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id \
         AND r.status NOT IN ('queued', 'running')) AS runs_finished, \
-     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.verdict = 'pass') AS runs_passed \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.verdict = 'pass') AS runs_passed, \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.verdict = 'fail' \
+        AND r.status = 'completed') AS runs_failed, \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id \
+        AND r.status IN ('error', 'link_lost', 'interrupted')) AS runs_errored, \
+     (SELECT group_concat(DISTINCT r.firmware_name || ' ' || r.firmware_version) FROM runs r \
+        WHERE r.campaign_id = c.id AND r.firmware_name IS NOT NULL) AS firmware \
      FROM campaigns c";
 
 const RUN_SELECT: &str = "SELECT id, campaign_id, ordinal, label, sweep_values, status, verdict, \

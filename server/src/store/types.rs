@@ -125,10 +125,15 @@ pub struct CampaignRow {
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
     pub error: Option<String>,
-    /// Runs planned so far, runs in a terminal state, runs whose verdict is pass.
+    /// Runs planned so far, runs in a terminal state, runs whose verdict is pass or fail, and
+    /// runs that ended without a verdict of their own (error, link lost, interrupted).
     pub runs_total: u64,
     pub runs_finished: u64,
     pub runs_passed: u64,
+    pub runs_failed: u64,
+    pub runs_errored: u64,
+    /// `name version` of each firmware its runs met (from `HelloAck`), sorted by SQLite.
+    pub firmware: Vec<String>,
 }
 
 /// Filters of [`Store::list_campaigns`]; `None` matches everything.
@@ -215,6 +220,9 @@ pub(super) struct CampaignRaw {
     runs_total: i64,
     runs_finished: i64,
     runs_passed: i64,
+    runs_failed: i64,
+    runs_errored: i64,
+    firmware: Option<String>,
 }
 
 impl CampaignRaw {
@@ -236,6 +244,12 @@ impl CampaignRaw {
             runs_total: self.runs_total as u64,
             runs_finished: self.runs_finished as u64,
             runs_passed: self.runs_passed as u64,
+            runs_failed: self.runs_failed as u64,
+            runs_errored: self.runs_errored as u64,
+            firmware: self
+                .firmware
+                .map(|f| f.split(',').map(str::to_string).collect())
+                .unwrap_or_default(),
         })
     }
 }
