@@ -1,4 +1,5 @@
-// uPlot wrappers: time plots (with limit lines and shaded bands), grouped bars and a histogram.
+// uPlot wrappers: time plots (with limit lines and shaded bands), grouped bars and a histogram
+// (with vertical markers).
 // Every plot registers itself in `window.wiprig.plots` under a name, so a test (or a curious
 // engineer in the console) can read what is drawn.
 
@@ -232,10 +233,41 @@ export function barPlot(container, opts) {
   };
 }
 
+/** Draws vertical marker lines (dashed, labelled at the top) at x values of a plot. */
+function drawMarkers(u, markers) {
+  const pr = uPlot.pxRatio || window.devicePixelRatio || 1;
+  const { left, top, width, height } = u.bbox;
+  const ctx = u.ctx;
+  for (const m of markers) {
+    const x = Math.round(u.valToPos(m.at, "x", true));
+    if (x < left || x > left + width) continue;
+    ctx.save();
+    ctx.strokeStyle = ctx.fillStyle = m.stroke || COLORS.red;
+    ctx.lineWidth = 2 * pr;
+    ctx.setLineDash([6 * pr, 4 * pr]);
+    ctx.beginPath();
+    ctx.moveTo(x, top);
+    ctx.lineTo(x, top + height);
+    ctx.stroke();
+    if (m.label) {
+      // Beside the line, on the side with room.
+      const right = x > left + width * 0.7;
+      ctx.font = `bold ${12 * pr}px system-ui, sans-serif`;
+      ctx.textAlign = right ? "right" : "left";
+      ctx.textBaseline = "top";
+      ctx.fillText(m.label, x + (right ? -4 : 4) * pr, top + 4 * pr);
+    }
+    ctx.restore();
+  }
+}
+
 /**
  * A histogram over labelled bins (counts on a log axis: the tail of a jitter distribution is a
- * few periods among thousands).
- * opts: { name, title, labels: [bin label], counts: [n], xLabel, yLabel, stroke, fill }
+ * few periods among thousands), with optional vertical markers (e.g. a threshold) at fractional
+ * bin positions (bin `i` spans `i - 0.5 .. i + 0.5`).
+ * opts: { name, title, labels: [bin label], counts: [n], xLabel, yLabel, stroke, fill,
+ *         markers: [{at, label, stroke, value}] }
+ * The markers are also in the plot element's `data-markers` (JSON), for a test to read.
  */
 export function histogramPlot(container, opts) {
   const height = opts.height || 280;
@@ -243,6 +275,8 @@ export function histogramPlot(container, opts) {
   el.className = "plot";
   el.dataset.plot = opts.name;
   container.append(el);
+  const markers = opts.markers || [];
+  if (markers.length) el.dataset.markers = JSON.stringify(markers);
   const xs = opts.labels.map((_, i) => i);
   const ys = opts.counts.map((c) => (c > 0 ? c : null));
   const u = new uPlot(
@@ -275,6 +309,7 @@ export function histogramPlot(container, opts) {
         axis(opts.yLabel, { size: 60 }),
       ],
       cursor: { drag: { x: false, y: false } },
+      hooks: { draw: [(u) => drawMarkers(u, markers)] },
     },
     [xs, ys],
     el,

@@ -26,13 +26,55 @@ macro_rules! asset {
     };
 }
 
-/// Every file the dashboard serves.
+/// Every file the dashboard serves. The views (`views/*.js`) are ES modules that `app.js`
+/// imports: a new module needs its line here (`server/tests/web.rs` checks that every file of
+/// `web-static/` is served).
 pub const ASSETS: &[Asset] = &[
     asset!("/", "index.html", "text/html; charset=utf-8"),
     asset!("/index.html", "index.html", "text/html; charset=utf-8"),
     asset!("/app.js", "app.js", "text/javascript; charset=utf-8"),
     asset!("/plots.js", "plots.js", "text/javascript; charset=utf-8"),
     asset!("/util.js", "util.js", "text/javascript; charset=utf-8"),
+    asset!(
+        "/views/campaigns.js",
+        "views/campaigns.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
+        "/views/campaign.js",
+        "views/campaign.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
+        "/views/run.js",
+        "views/run.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
+        "/views/run-plots.js",
+        "views/run-plots.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
+        "/views/live.js",
+        "views/live.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
+        "/views/compare.js",
+        "views/compare.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
+        "/views/timing.js",
+        "views/timing.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
+        "/views/common.js",
+        "views/common.js",
+        "text/javascript; charset=utf-8"
+    ),
     asset!("/app.css", "app.css", "text/css; charset=utf-8"),
     asset!("/favicon.svg", "favicon.svg", "image/svg+xml"),
     asset!(

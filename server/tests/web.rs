@@ -110,6 +110,22 @@ fn the_dashboard_and_its_assets_are_served_with_their_content_types() {
         ("/app.js", "app.js", "text/javascript"),
         ("/plots.js", "plots.js", "text/javascript"),
         ("/util.js", "util.js", "text/javascript"),
+        (
+            "/views/campaigns.js",
+            "views/campaigns.js",
+            "text/javascript",
+        ),
+        ("/views/campaign.js", "views/campaign.js", "text/javascript"),
+        ("/views/run.js", "views/run.js", "text/javascript"),
+        (
+            "/views/run-plots.js",
+            "views/run-plots.js",
+            "text/javascript",
+        ),
+        ("/views/live.js", "views/live.js", "text/javascript"),
+        ("/views/compare.js", "views/compare.js", "text/javascript"),
+        ("/views/timing.js", "views/timing.js", "text/javascript"),
+        ("/views/common.js", "views/common.js", "text/javascript"),
         ("/app.css", "app.css", "text/css"),
         ("/favicon.svg", "favicon.svg", "image/svg+xml"),
         (
@@ -144,6 +160,60 @@ fn the_dashboard_and_its_assets_are_served_with_their_content_types() {
         assert!(html.contains(asset), "index.html loads {asset}");
     }
     assert!(!html.contains("http://") && !html.contains("https://"));
+}
+
+/// The page's files under `web-static/` (relative paths): what the page, its modules and its
+/// styles are made of, leaving out npm's files and the README.
+fn page_files(dir: &std::path::Path, rel: &str, out: &mut Vec<String>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let entry = entry.unwrap();
+        let name = entry.file_name().to_string_lossy().to_string();
+        let path = if rel.is_empty() {
+            name.clone()
+        } else {
+            format!("{rel}/{name}")
+        };
+        if entry.file_type().unwrap().is_dir() {
+            if name != "node_modules" {
+                page_files(&entry.path(), &path, out);
+            }
+        } else if [".html", ".js", ".css", ".svg"]
+            .iter()
+            .any(|ext| name.ends_with(ext))
+        {
+            out.push(path);
+        }
+    }
+}
+
+#[test]
+fn every_file_of_the_page_is_embedded() {
+    // A module added to web-static/ without its line in web.rs's table would 404 in the
+    // browser and break the page: every file is served, byte for byte.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../web-static");
+    let mut files = Vec::new();
+    page_files(&dir, "", &mut files);
+    assert!(files.iter().any(|f| f.starts_with("views/")), "{files:?}");
+    let server = Server::start("embedded");
+    for file in files {
+        let (status, headers, body) = server.get(&format!("/{file}"));
+        assert_eq!(
+            status, 200,
+            "web-static/{file} is not served (add it to web.rs's ASSETS)"
+        );
+        let ct = header(&headers, "content-type").unwrap_or("");
+        let want = match file.rsplit('.').next().unwrap() {
+            "html" => "text/html",
+            "js" => "text/javascript",
+            "css" => "text/css",
+            _ => "image/svg+xml",
+        };
+        assert!(ct.starts_with(want), "/{file}: content-type {ct}");
+        assert!(
+            body == web_static(&file),
+            "/{file} is not web-static/{file} (rebuild)"
+        );
+    }
 }
 
 #[test]

@@ -172,6 +172,10 @@ test("the server serves the page and assets with their content types, and /api k
     "/app.css": "text/css", "/vendor/uPlot.iife.min.js": "text/javascript", "/vendor/uPlot.min.css": "text/css",
     "/favicon.svg": "image/svg+xml",
   };
+  // The views: ES modules app.js imports (a module missing from web.rs's table breaks the page).
+  for (const v of ["campaigns", "campaign", "run", "run-plots", "live", "compare", "timing", "common"]) {
+    types[`/views/${v}.js`] = "text/javascript";
+  }
   for (const [p, t] of Object.entries(types)) {
     const res = await fetch(base + p);
     assert.equal(res.status, 200, p);
@@ -244,8 +248,16 @@ test("start paper-b from the dashboard's preset form; run paper-a and a short re
 });
 
 test("campaign list: status, progress, pass/fail counts, firmware, date", async () => {
+  // The list rows carry their counts and firmware: no request per campaign or run.
+  const requests = [];
+  const onRequest = (r) => requests.push(new URL(r.url()).pathname);
+  page.on("request", onRequest);
   await open("#/");
   await page.waitForSelector(`#campaigns tr[data-campaign="${ids.paperB}"] td:nth-child(7):not(:empty)`);
+  page.off("request", onRequest);
+  const perItem = requests.filter((p) => /^\/api\/(campaigns|runs)\/\d+/.test(p));
+  assert.deepEqual(perItem, [], "the list fetched per-campaign details");
+  assert.ok(requests.includes("/api/campaigns"), "the list was fetched");
   const rows = await page.$$eval("#campaigns tbody tr", (trs) =>
     trs.map((tr) => ({
       id: Number(tr.dataset.campaign),
@@ -414,6 +426,15 @@ test("timing view: jitter histogram and overruns of the real-time run", async ()
   assert.ok(j.points[1] > 0, "histogram has bins with counts");
   const total = await page.evaluate(() => window.wiprig.plots["timing-jitter"].data[1].reduce((a, b) => a + (b || 0), 0));
   assert.equal(total, run.timing.jitter_histogram.reduce((a, [, c]) => a + c, 0), "every period counted once");
+  // The overrun threshold (one period at 1000 Hz) is marked, at the left edge of the 1000–2000 µs bin.
+  const markers = JSON.parse(await page.$eval('[data-plot="timing-jitter"]', (el) => el.dataset.markers || "[]"));
+  assert.equal(markers.length, 1, "one threshold marker");
+  assert.equal(markers[0].value, 1000);
+  // Bins: ≤ 1, 1–2, 2–5, …, 500–1000 (index 9), 1000–2000 (index 10, spanning 9.5..10.5).
+  assert.equal(markers[0].at, 9.5);
+  const bins = await page.evaluate(() => window.wiprig.plots["timing-jitter"].data[0].length);
+  assert.ok(bins >= 11, `the bins reach the threshold (${bins})`);
+  assert.ok(await page.$("#jitter-buckets"), "the exact buckets table stays");
   const stats = await page.textContent("#timing-stats");
   assert.match(stats, new RegExp(`overruns${run.timing.overruns}`));
   assert.match(stats, /jitter p99[\d.]+ µs/);

@@ -56,6 +56,7 @@ const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.
         AND r.status = 'completed') AS runs_failed, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id \
         AND r.status IN ('error', 'link_lost', 'interrupted')) AS runs_errored, \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.status = 'cancelled') AS runs_cancelled, \
      (SELECT group_concat(DISTINCT r.firmware_name || ' ' || r.firmware_version) FROM runs r \
         WHERE r.campaign_id = c.id AND r.firmware_name IS NOT NULL) AS firmware \
      FROM campaigns c";

@@ -125,13 +125,15 @@ pub struct CampaignRow {
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
     pub error: Option<String>,
-    /// Runs planned so far, runs in a terminal state, runs whose verdict is pass or fail, and
+    /// Runs planned so far, runs in a terminal state, completed runs that passed or failed, and
     /// runs that ended without a verdict of their own (error, link lost, interrupted).
     pub runs_total: u64,
     pub runs_finished: u64,
     pub runs_passed: u64,
     pub runs_failed: u64,
     pub runs_errored: u64,
+    /// Runs that never ran (the campaign was cancelled, or the server shut down or crashed).
+    pub runs_cancelled: u64,
     /// `name version` of each firmware its runs met (from `HelloAck`), sorted by SQLite.
     pub firmware: Vec<String>,
 }
@@ -222,6 +224,7 @@ pub(super) struct CampaignRaw {
     runs_passed: i64,
     runs_failed: i64,
     runs_errored: i64,
+    runs_cancelled: i64,
     firmware: Option<String>,
 }
 
@@ -246,6 +249,7 @@ impl CampaignRaw {
             runs_passed: self.runs_passed as u64,
             runs_failed: self.runs_failed as u64,
             runs_errored: self.runs_errored as u64,
+            runs_cancelled: self.runs_cancelled as u64,
             firmware: self
                 .firmware
                 .map(|f| f.split(',').map(str::to_string).collect())

@@ -1,0 +1,107 @@
+// #/campaign/ID: a campaign's header (progress, verdict counts, firmware, spec) and its runs with
+// their sweep point, verdict and headline metrics; polled while the campaign is not over.
+
+import { api, h, num, date, elapsed, badge, verdictBadge, TERMINAL_CAMPAIGN, TERMINAL_RUN } from "../util.js";
+import { section, metaList, messageBox, firmwareText, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
+
+export async function campaignView(root, [id], ctx) {
+  const msg = messageBox();
+  const head = h("div");
+  const tbody = h("tbody");
+  root.append(
+    head,
+    msg.el,
+    section(
+      "Runs",
+      h(
+        "div",
+        { class: "table-wrap" },
+        h(
+          "table",
+          { class: "data", id: "runs" },
+          h(
+            "thead",
+            {},
+            h("tr", {}, ["#", "Label", "Sweep point", "Status", "Verdict", "Max tilt", "Final φ", "F̂d error RMS", "Firmware", "Links"].map((c) =>
+              h("th", { scope: "col" }, c))),
+          ),
+          tbody,
+        ),
+      ),
+    ),
+  );
+  const details = new Map();
+  let lastKey = "";
+  async function refresh() {
+    const { campaign: c, runs } = await api(`/api/campaigns/${id}`, { signal: ctx.signal });
+    // Run details (metrics, firmware) for the first 200 runs; finished ones are fetched once.
+    await Promise.all(
+      runs.slice(0, 200).map(async (r) => {
+        const d = details.get(r.id);
+        if (d && TERMINAL_RUN.has(d.run.status)) return;
+        if (!TERMINAL_RUN.has(r.status) && d) return;
+        details.set(r.id, await api(`/api/runs/${r.id}`, { signal: ctx.signal }));
+      }),
+    );
+    const key = JSON.stringify([c, runs]);
+    if (key !== lastKey) {
+      lastKey = key;
+      const failed = c.runs_failed;
+      const actions = h("div", { class: "row" });
+      if (!TERMINAL_CAMPAIGN.has(c.status)) {
+        actions.append(h("button", { type: "button", class: "danger", id: "cancel", onclick: () => cancelCampaign(c.id, msg) }, "Cancel campaign"));
+      } else {
+        actions.append(h("button", { type: "button", id: "rerun", onclick: () => rerunCampaign(c.id, msg) }, "Rerun"));
+      }
+      actions.append(h("a", { class: "button-link", href: `#/compare?a=campaign:${c.id}` }, "Compare with another campaign…"));
+      head.replaceChildren(
+        h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Campaigns"), " › ", `campaign ${c.id}`),
+        h("h1", {}, `Campaign ${c.id}: ${c.name} `, badge(c.status)),
+        c.spec && c.spec.description ? h("p", { class: "lead" }, c.spec.description) : null,
+        metaList([
+          ["Preset", c.preset || "— (pasted spec)"],
+          ["Progress", h("span", {}, h("progress", { max: Math.max(1, c.runs_total), value: c.runs_finished }), ` ${c.runs_finished}/${c.runs_total} runs`)],
+          ["Verdicts", h("span", {}, badge(`${c.runs_passed} passed`, "pass"), " ", badge(`${failed} failed`, failed ? "fail" : "none"))],
+          ["Firmware", firmwareListText(c.firmware)],
+          ["Link / timing", `${c.spec.link} · ${c.spec.timing.mode} at ${c.spec.timing.rate_hz} Hz`],
+          ["Seed", String(c.seed)],
+          ["Created", date(c.created_at)],
+          ["Ran for", elapsed(c.started_at, c.finished_at)],
+          c.error ? ["Error", h("span", { class: "fail-text" }, c.error)] : null,
+        ]),
+        actions,
+      );
+    }
+    tbody.replaceChildren(
+      ...runs.map((r) => {
+        const d = details.get(r.id);
+        const m = (d && d.run.metrics) || {};
+        const sweep = d && Array.isArray(d.run.sweep_values) && d.run.sweep_values.length
+          ? d.run.sweep_values.map(([k, v]) => `${k}=${num(v)}`).join(", ")
+          : "—";
+        const links = [h("a", { href: `#/run/${r.id}` }, "details")];
+        if (r.status === "running") links.push(" · ", h("a", { href: `#/live/${r.id}` }, "live"));
+        if (d && d.run.run_spec && d.run.run_spec.timing && d.run.run_spec.timing.mode === "realtime") {
+          links.push(" · ", h("a", { href: `#/timing/${r.id}` }, "timing"));
+        }
+        return h(
+          "tr",
+          { dataset: { run: r.id } },
+          h("td", {}, h("a", { href: `#/run/${r.id}` }, String(r.id))),
+          h("td", {}, r.label),
+          h("td", {}, sweep),
+          h("td", {}, badge(r.status)),
+          h("td", {}, verdictBadge(r.passed, r.status)),
+          h("td", { class: "num" }, m.max_tilt_deg !== undefined ? `${num(m.max_tilt_deg, 3)}°` : "—"),
+          h("td", { class: "num" }, m.final_phi_rad !== undefined ? `${num(m.final_phi_rad, 3)} rad` : "—"),
+          h("td", { class: "num" }, m.fd_error_rms_n !== undefined ? `${num(m.fd_error_rms_n, 3)} N` : "—"),
+          h("td", {}, firmwareText(d && d.run.firmware)),
+          h("td", {}, links),
+        );
+      }),
+    );
+    return !TERMINAL_CAMPAIGN.has(c.status);
+  }
+  await refresh();
+  ctx.every(1000, refresh);
+}

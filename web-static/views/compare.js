@@ -1,0 +1,187 @@
+// #/compare?a=run:ID|campaign:ID&b=...: two runs, or two campaigns run by run (matched by
+// label), metric by metric with regressions and improvements marked; two runs also get their
+// pitch, wheel angle and torque estimate overlaid.
+
+import { api, h, num, date, unitOf, badge, verdictBadge, hashQuery } from "../util.js";
+import { timePlot, COLORS } from "../plots.js";
+import { section, firmwareText, firmwareListText } from "./common.js";
+import { runLimits } from "./run-plots.js";
+
+
+/** A short description of one side of a comparison. */
+async function describeSide(side, signal) {
+  const [kind, id] = side.split(":");
+  if (kind === "run") {
+    const { run } = await api(`/api/runs/${id}`, { signal });
+    return {
+      title: h("a", { href: `#/run/${id}` }, `run ${id}: ${run.label}`),
+      verdict: verdictBadge(run.passed, run.status),
+      firmware: firmwareText(run.firmware),
+      when: date(run.started_at),
+      run,
+    };
+  }
+  // The campaign row carries its verdict counts and the firmware its runs met.
+  const { campaign } = await api(`/api/campaigns/${id}`, { signal });
+  const failed = campaign.runs_failed;
+  return {
+    title: h("a", { href: `#/campaign/${id}` }, `campaign ${id}: ${campaign.name}`),
+    verdict: h("span", {}, badge(`${campaign.runs_passed} passed`, "pass"), " ", badge(`${failed} failed`, failed ? "fail" : "none")),
+    firmware: firmwareListText(campaign.firmware),
+    when: date(campaign.created_at),
+  };
+}
+
+/** One side's kind (run or campaign) and id, as a fieldset. */
+function sideInput(label, name, value) {
+  const [kind, id] = (value || "run:").split(":");
+  const kindSel = h("select", { id: `${name}-kind`, "aria-label": `${label}: kind` },
+    h("option", { value: "run", selected: kind === "run" }, "run"),
+    h("option", { value: "campaign", selected: kind === "campaign" }, "campaign"));
+  const idInput = h("input", { id: `${name}-id`, type: "number", min: 1, value: id || "", required: true, "aria-label": `${label}: id`, size: 6 });
+  return {
+    el: h("fieldset", { class: "side" }, h("legend", {}, label), kindSel, idInput),
+    value: () => `${kindSel.value}:${idInput.value}`,
+    set(v) {
+      const [k, i] = v.split(":");
+      kindSel.value = k;
+      idInput.value = i;
+    },
+  };
+}
+
+export async function compareView(root, _params, ctx) {
+  const q = hashQuery();
+  const a = q.get("a") || "";
+  const b = q.get("b") || "";
+  const sa = sideInput("A (baseline)", "a", a);
+  const sb = sideInput("B (candidate)", "b", b || (a.startsWith("campaign:") ? "campaign:" : "run:"));
+  const showSame = h("input", { type: "checkbox", id: "show-same" });
+  const form = h(
+    "form",
+    {
+      class: "inline-form",
+      "aria-label": "choose what to compare",
+      onsubmit: (ev) => {
+        ev.preventDefault();
+        location.hash = `#/compare?a=${encodeURIComponent(sa.value())}&b=${encodeURIComponent(sb.value())}`;
+      },
+    },
+    sa.el,
+    sb.el,
+    h("button", { type: "button", id: "swap", onclick: () => { const x = sa.value(); sa.set(sb.value()); sb.set(x); } }, "Swap"),
+    h("button", { type: "submit", class: "primary", id: "compare-go" }, "Compare"),
+  );
+  root.append(
+    h("h1", {}, "Compare"),
+    h("p", { class: "lead" }, "Metric by metric, B against A: two runs directly, or two campaigns run by run (matched by label). Lower is better for errors, tilt, saturation, jitter and link losses."),
+    section("What to compare", form),
+  );
+  if (!a || !b || a.endsWith(":") || b.endsWith(":")) return;
+  const [data, da, db] = await Promise.all([
+    api(`/api/compare?a=${encodeURIComponent(a)}&b=${encodeURIComponent(b)}`, { signal: ctx.signal }),
+    describeSide(a, ctx.signal),
+    describeSide(b, ctx.signal),
+  ]);
+  const sides = h(
+    "table",
+    { class: "data compact sides" },
+    h("thead", {}, h("tr", {}, h("th", {}), h("th", { scope: "col" }, "A (baseline)"), h("th", { scope: "col" }, "B (candidate)"))),
+    h(
+      "tbody",
+      {},
+      [["", "title"], ["Verdict", "verdict"], ["Firmware", "firmware"], ["Started", "when"]].map(([k, f]) =>
+        h("tr", {}, h("th", { scope: "row" }, k || "What"), h("td", {}, da[f]), h("td", {}, db[f]))),
+    ),
+  );
+  const summary = h(
+    "p",
+    { class: "summary", id: "compare-summary" },
+    badge(`${data.regressions} regression${data.regressions === 1 ? "" : "s"}`, data.regressions ? "regression" : "none"),
+    " ",
+    badge(`${data.improvements} improvement${data.improvements === 1 ? "" : "s"}`, data.improvements ? "improvement" : "none"),
+    ` over ${data.pairs.length} matched run pair(s).`,
+  );
+  const pairsBox = h("div");
+  const renderPairs = () => {
+    pairsBox.replaceChildren(
+      ...(data.pairs.length === 0
+        ? [h("p", { class: "message message-error" }, "No runs matched by label.")]
+        : data.pairs.map((p) => {
+          const rows = p.metrics.filter((m) => showSame.checked || m.change !== "same");
+          return h(
+            "div",
+            { class: "pair", dataset: { label: p.label } },
+            h("h3", {}, `${p.label}: `, h("a", { href: `#/run/${p.a}` }, `run ${p.a}`), " → ", h("a", { href: `#/run/${p.b}` }, `run ${p.b}`), " ",
+              p.regressions ? badge(`${p.regressions} worse`, "regression") : null, " ",
+              p.improvements ? badge(`${p.improvements} better`, "improvement") : null),
+            h(
+              "div",
+              { class: "table-wrap" },
+              h(
+                "table",
+                { class: "data compact compare" },
+                h("thead", {}, h("tr", {}, ["Metric", "Unit", "A", "B", "Δ (B − A)", "Change", ""].map((c) => h("th", { scope: "col" }, c)))),
+                h(
+                  "tbody",
+                  {},
+                  rows.length
+                    ? rows.map((m) => {
+                      const rel = m.a !== 0 ? (100 * m.delta) / Math.abs(m.a) : null;
+                      return h(
+                        "tr",
+                        { class: `change-${m.change}`, dataset: { metric: m.metric, change: m.change } },
+                        h("td", {}, m.metric),
+                        h("td", {}, unitOf(m.metric)),
+                        h("td", { class: "num" }, num(m.a, 5)),
+                        h("td", { class: "num" }, num(m.b, 5)),
+                        h("td", { class: "num" }, `${m.delta > 0 ? "+" : ""}${num(m.delta, 4)}`),
+                        h("td", { class: "num" }, rel === null ? "—" : `${rel > 0 ? "+" : ""}${num(rel, 3)} %`),
+                        h("td", {}, m.change === "same" ? h("span", { class: "muted" }, "same") : badge(m.change === "regression" ? "regression ▼" : m.change === "improvement" ? "improvement ▲" : "changed", m.change)),
+                      );
+                    })
+                    : h("tr", {}, h("td", { colspan: 7, class: "empty" }, "Every metric is the same.")),
+                ),
+              ),
+            ),
+          );
+        })),
+    );
+  };
+  showSame.addEventListener("change", renderPairs);
+  renderPairs();
+  root.append(
+    section("Side by side", sides, summary,
+      h("p", {}, h("label", { for: "show-same", class: "check" }, showSame, " show unchanged metrics")),
+      pairsBox),
+  );
+
+  // Two runs: their pitch and torque estimate overlaid.
+  if (a.startsWith("run:") && b.startsWith("run:")) {
+    const box = h("div", { class: "plots" });
+    root.append(section("Overlay", box));
+    const chans = "theta,td_hat,phi";
+    const [ra, rb] = await Promise.all([a, b].map((s) => api(`/api/runs/${s.split(":")[1]}/series?max_points=2000&channels=${chans}`, { signal: ctx.signal })));
+    if (!ctx.alive) return;
+    const limits = await runLimits(da.run);
+    const mk = (name, title, yLabel, ch, extra) => {
+      const p = timePlot(box, {
+        name, title, yLabel, syncKey: "compare", height: 220,
+        series: [
+          { channel: `A_${ch}`, label: `A ${ch} [${yLabel.match(/\[(.*)\]/)[1]}]`, stroke: COLORS.blue },
+          { channel: `B_${ch}`, label: `B ${ch} [${yLabel.match(/\[(.*)\]/)[1]}]`, stroke: COLORS.orange },
+        ],
+        limits: extra,
+      });
+      p.setSeries({ [`A_${ch}`]: ra.channels[ch], [`B_${ch}`]: rb.channels[ch] });
+      ctx.onCleanup(() => p.destroy());
+    };
+    mk("compare-theta", "Pitch θ: A vs B", "pitch [rad]", "theta", [
+      { label: `+${num(limits.tiltDeg, 3)}° bound [rad]`, value: limits.tiltRad },
+      { label: `−${num(limits.tiltDeg, 3)}° bound [rad]`, value: -limits.tiltRad },
+    ]);
+    mk("compare-phi", "Wheel angle φ: A vs B", "wheel angle [rad]", "phi");
+    mk("compare-td", "Estimated disturbance torque T̂_d: A vs B", "torque [N·m]", "td_hat");
+  }
+}
+

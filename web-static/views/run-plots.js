@@ -1,0 +1,72 @@
+// The paper's plots of a run, shared by the run view, the live view and compare: which channels,
+// with which labels, units and limit lines (the tilt bound, the battery rail).
+
+import { api, num } from "../util.js";
+import { COLORS } from "../plots.js";
+
+/** The model's reference parameters (fetched once): the battery rail when a spec leaves it out. */
+let modelParams = null;
+async function referenceParams() {
+  if (!modelParams) modelParams = api("/api/model").then((m) => m.params).catch(() => ({ V_max: 24 }));
+  return modelParams;
+}
+
+/** The figures a run's plots need: tilt bound (rad) and the battery rail (V). */
+export async function runLimits(run) {
+  const scenario = (run.run_spec && run.run_spec.scenarios && run.run_spec.scenarios[0]) || {};
+  const tiltDeg = (run.metrics && run.metrics.tilt_limit_deg) || scenario.tilt_limit_deg || 20;
+  const params = (run.run_spec && run.run_spec.plant && run.run_spec.plant.params) || {};
+  const vmax = typeof params.V_max === "number" ? params.V_max : (await referenceParams()).V_max || 24;
+  return { tiltDeg, tiltRad: (tiltDeg * Math.PI) / 180, vmax };
+}
+
+/** The paper's plots of a run, as plot specs (channels, labels, units, limit lines). */
+export function runPlotSpecs(limits, prefix) {
+  const deg = num(limits.tiltDeg, 3);
+  return [
+    {
+      name: `${prefix}theta`,
+      title: "Pitch θ and its estimate θ̂, with the tilt bound",
+      yLabel: "pitch [rad]",
+      series: [
+        { channel: "theta", label: "θ true [rad]", stroke: COLORS.blue },
+        { channel: "theta_hat", label: "θ̂ estimated [rad]", stroke: COLORS.orange, dash: [4, 2] },
+      ],
+      limits: [
+        { label: `+${deg}° bound [rad]`, value: limits.tiltRad },
+        { label: `−${deg}° bound [rad]`, value: -limits.tiltRad },
+      ],
+    },
+    {
+      name: `${prefix}phi`,
+      title: "Wheel angle φ and reference φ_ref (paper Fig. 10)",
+      yLabel: "wheel angle [rad]",
+      series: [
+        { channel: "phi", label: "φ [rad]", stroke: COLORS.blue },
+        { channel: "phi_ref", label: "φ_ref [rad]", stroke: COLORS.green, dash: [6, 3] },
+      ],
+    },
+    {
+      name: `${prefix}td`,
+      title: "Disturbance torque: true vs estimated (paper Fig. 8)",
+      yLabel: "torque [N·m]",
+      series: [
+        { channel: "td_true", label: "T_d true [N·m]", stroke: COLORS.blue },
+        { channel: "td_hat", label: "T̂_d estimated [N·m]", stroke: COLORS.orange },
+      ],
+    },
+    {
+      name: `${prefix}voltage`,
+      title: "Motor voltage, with the saturation band beyond ±V_max",
+      yLabel: "voltage [V]",
+      series: [{ channel: "voltage", label: "V applied [V]", stroke: COLORS.purple }],
+      limits: [
+        { label: `+V_max ${num(limits.vmax)} V`, value: limits.vmax, shade: "above" },
+        { label: `−V_max ${num(limits.vmax)} V`, value: -limits.vmax, shade: "below" },
+      ],
+    },
+  ];
+}
+
+/** Every channel the run plots draw (one series request for all of them). */
+export const PLOT_CHANNELS = ["theta", "theta_hat", "phi", "phi_ref", "td_true", "td_hat", "voltage"];

@@ -1,0 +1,225 @@
+// #/run/ID: a run's verdicts (value against limit), the paper's plots sharing a cursor (a
+// drag-select or the window form re-fetches that window's samples), the paper-a per-step bars,
+// its metrics and the CSV link. A run not over yet reloads the view when it ends.
+
+import { api, h, num, date, elapsed, unitOf, badge, verdictBadge, TERMINAL_RUN } from "../util.js";
+import { timePlot, barPlot, COLORS } from "../plots.js";
+import { hook, section, metaList, firmwareText, criterionCard } from "./common.js";
+import { runLimits, runPlotSpecs, PLOT_CHANNELS } from "./run-plots.js";
+
+/** Every scalar metric and timing figure of a run, with its unit. */
+function metricsTable(metrics, timing) {
+  const rows = [];
+  for (const [k, v] of Object.entries(metrics || {})) {
+    if (typeof v === "number" || typeof v === "boolean") rows.push([k, v]);
+  }
+  for (const [k, v] of Object.entries(timing || {})) {
+    if (typeof v === "number") rows.push([k, v]);
+  }
+  return h(
+    "table",
+    { class: "data compact", id: "metrics" },
+    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Metric"), h("th", { scope: "col" }, "Value"), h("th", { scope: "col" }, "Unit"))),
+    h("tbody", {}, rows.map(([k, v]) => h("tr", {}, h("td", {}, k), h("td", { class: "num" }, num(v, 5)), h("td", {}, unitOf(k))))),
+  );
+}
+
+export async function runView(root, [id], ctx) {
+  const { run, criteria } = await api(`/api/runs/${id}`, { signal: ctx.signal });
+  const terminal = TERMINAL_RUN.has(run.status);
+  const spec = run.run_spec || {};
+  const timing = spec.timing || {};
+  const links = h("div", { class: "row" });
+  links.append(h("a", { class: "button-link", href: `/api/runs/${id}/series.csv`, download: `run-${id}.csv`, id: "csv" }, "Download CSV (full rate)"));
+  if (!terminal) links.append(h("a", { class: "button-link primary", href: `#/live/${id}` }, "Watch live"));
+  if (timing.mode === "realtime") links.append(h("a", { class: "button-link", href: `#/timing/${id}` }, "Timing"));
+  links.append(h("a", { class: "button-link", href: `#/compare?a=run:${id}` }, "Compare with another run…"));
+  root.append(
+    h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Campaigns"), " › ", h("a", { href: `#/campaign/${run.campaign_id}` }, `campaign ${run.campaign_id}`), " › ", `run ${id}`),
+    h("h1", {}, `Run ${id}: ${run.label} `, verdictBadge(run.passed, run.status), " ", badge(run.status)),
+    metaList([
+      ["Firmware", firmwareText(run.firmware)],
+      ["Link / timing", `${run.link} · ${timing.mode || "lockstep"} at ${timing.rate_hz || 1000} Hz`],
+      ["Seed", String(run.seed)],
+      ["Sweep point", Array.isArray(run.sweep_values) && run.sweep_values.length ? run.sweep_values.map(([k, v]) => `${k} = ${num(v)}`).join(", ") : "—"],
+      ["Duration", run.metrics ? `${num(run.metrics.duration_s)} s (${run.metrics.samples} samples)` : "—"],
+      ["Started", date(run.started_at)],
+      ["Wall time", elapsed(run.started_at, run.finished_at)],
+      run.end && run.end.status !== "completed" ? ["Ended", JSON.stringify(run.end)] : null,
+      run.error ? ["Error", h("span", { class: "fail-text" }, run.error)] : null,
+    ]),
+    links,
+  );
+  if (!terminal) {
+    root.append(h("p", { class: "message message-info", role: "status" }, `This run is ${run.status}; this page reloads when it is over.`));
+    ctx.every(1500, async () => {
+      const r = await api(`/api/runs/${id}`, { signal: ctx.signal });
+      if (TERMINAL_RUN.has(r.run.status)) {
+        ctx.reload();
+        return false;
+      }
+      return true;
+    });
+    return;
+  }
+
+  root.append(
+    section(
+      "Verdicts",
+      criteria.length
+        ? h("ul", { class: "criteria", id: "verdicts" }, criteria.map(criterionCard))
+        : h("p", { class: "muted" }, "This scenario has no criteria."),
+    ),
+  );
+
+  // Plots, sharing a cursor; a drag-select on any of them zooms all to that window, asking the
+  // server for the window's decimated samples (peaks kept).
+  const limits = await runLimits(run);
+  const plotBox = h("div", { class: "plots" });
+  const fromInput = h("input", { id: "zoom-from", type: "number", step: "any", inputmode: "decimal", size: 7 });
+  const toInput = h("input", { id: "zoom-to", type: "number", step: "any", inputmode: "decimal", size: 7 });
+  const zoomInfo = h("span", { class: "muted", id: "zoom-info", "aria-live": "polite" });
+  const duration = (run.metrics && run.metrics.duration_s) || null;
+  const zoomForm = h(
+    "form",
+    {
+      class: "inline-form",
+      "aria-label": "time window",
+      onsubmit: (ev) => {
+        ev.preventDefault();
+        const a = parseFloat(fromInput.value);
+        const b = parseFloat(toInput.value);
+        if (Number.isFinite(a) && Number.isFinite(b) && a < b) zoomTo(a, b);
+        else zoomInfo.textContent = "Give a window with from < to (seconds).";
+      },
+    },
+    h("label", { for: "zoom-from" }, "From [s]"),
+    fromInput,
+    h("label", { for: "zoom-to" }, "to [s]"),
+    toInput,
+    h("button", { type: "submit" }, "Zoom"),
+    h("button", {
+      type: "button",
+      id: "zoom-out",
+      onclick: () => {
+        if (!view.from && view.from !== 0) return;
+        const mid = (view.from + view.to) / 2;
+        const half = view.to - view.from;
+        const lo = Math.max(0, mid - half);
+        const hi = duration ? Math.min(duration, mid + half) : mid + half;
+        if (duration && lo <= 0 && hi >= duration) zoomTo(null, null);
+        else zoomTo(lo, hi);
+      },
+    }, "Zoom out ×2"),
+    h("button", { type: "button", id: "zoom-reset", onclick: () => zoomTo(null, null) }, "Whole run"),
+    zoomInfo,
+  );
+  root.append(
+    section(
+      "Plots",
+      h("p", { class: "muted" }, "Drag across a plot to zoom into a time window (the server sends that window's samples); double-click or “Whole run” to go back."),
+      zoomForm,
+      plotBox,
+    ),
+  );
+  const specs = runPlotSpecs(limits, "run-");
+  const view = { from: null, to: null, token: 0 };
+  const plots = specs.map((s) => timePlot(plotBox, { ...s, syncKey: `run-${id}`, onZoom: (a, b) => zoomTo(a, b) }));
+  ctx.onCleanup(() => plots.forEach((p) => p.destroy()));
+
+  async function zoomTo(from, to) {
+    const token = ++view.token;
+    const width = plotBox.clientWidth || 1000;
+    const q = new URLSearchParams({
+      max_points: String(Math.min(4000, Math.max(500, Math.round(width * 2)))),
+      channels: PLOT_CHANNELS.join(","),
+    });
+    if (from !== null && to !== null) {
+      q.set("from", String(Math.max(0, from)));
+      q.set("to", String(to));
+    }
+    zoomInfo.textContent = "Loading…";
+    const data = await api(`/api/runs/${id}/series?${q}`, { signal: ctx.signal });
+    if (token !== view.token || !ctx.alive) return;
+    view.from = from;
+    view.to = to;
+    for (const p of plots) p.setSeries(data.channels);
+    const t = data.channels.theta ? data.channels.theta.t : [];
+    fromInput.value = from === null ? (t.length ? num(t[0]) : "") : num(from, 6);
+    toInput.value = to === null ? (t.length ? num(t[t.length - 1]) : "") : num(to, 6);
+    zoomInfo.textContent = from === null
+      ? `whole run: ${data.samples} samples${data.decimated ? " (decimated, peaks kept)" : ""}`
+      : `window ${num(from, 4)}–${num(to, 4)} s: ${data.samples} samples${data.decimated ? " (decimated, peaks kept)" : ""}`;
+    hook.events.push({ type: "series", run: Number(id), from, to, samples: data.samples });
+    if (!data.samples) plotBox.dataset.empty = "true";
+  }
+  await zoomTo(null, null);
+
+  // Paper Fig. 9: per-step true torque vs the estimate's mean and spread.
+  const steps = (run.metrics && run.metrics.steps) || [];
+  if (steps.length) root.append(stepsSection(steps, ctx));
+
+  root.append(section("Metrics", h("div", { class: "table-wrap" }, metricsTable(run.metrics, run.timing))));
+  if (Array.isArray(run.faults) && run.faults.length) {
+    root.append(section("Faults injected", h("pre", { class: "json" }, JSON.stringify(run.faults, null, 2))));
+  }
+}
+
+/** Paper Fig. 9: per-step true torque against the estimate's mean and spread, and a table. */
+function stepsSection(steps, ctx) {
+  const box = h("div", { class: "plots" });
+  const sec = section(
+    "Force staircase: per step (paper Fig. 9)",
+    h("p", { class: "muted" }, "Each step: the true disturbance torque, the mean of the estimate over the step (after the observer settles), and its standard deviation (right axis)."),
+    box,
+  );
+  const categories = steps.map((s, i) => `step ${i + 1}`);
+  queueMicrotask(() => {
+    const p = barPlot(box, {
+      name: "run-steps",
+      title: "Per-step torque: true, estimated mean, estimated std",
+      categories,
+      xLabel: `staircase step [#] (+${num(steps[0].true_force_n, 4)} N each)`,
+      yLabel: "torque [N·m]",
+      y2Label: "std of estimate [N·m]",
+      groups: [
+        { label: "T_d true [N·m]", values: steps.map((s) => s.true_torque_nm), stroke: COLORS.blue, fill: "rgba(31, 95, 191, 0.55)" },
+        { label: "T̂_d mean [N·m]", values: steps.map((s) => s.mean_td_hat_nm), stroke: COLORS.orange, fill: "rgba(217, 115, 13, 0.55)" },
+        { label: "T̂_d std [N·m]", values: steps.map((s) => s.std_td_hat_nm), stroke: COLORS.green, fill: "rgba(46, 125, 50, 0.55)", scale: "y2" },
+      ],
+    });
+    ctx.onCleanup(() => p.destroy());
+  });
+  sec.append(
+    h(
+      "div",
+      { class: "table-wrap" },
+      h(
+        "table",
+        { class: "data compact", id: "steps" },
+        h("thead", {}, h("tr", {}, ["Step", "Window [s]", "True F [N]", "True T [N·m]", "Mean T̂ [N·m]", "Error [%]", "Std T̂ [N·m]", "Samples"].map((c) => h("th", { scope: "col" }, c)))),
+        h(
+          "tbody",
+          {},
+          steps.map((s, i) => {
+            const err = s.true_torque_nm ? (100 * (s.mean_td_hat_nm - s.true_torque_nm)) / s.true_torque_nm : null;
+            return h(
+              "tr",
+              {},
+              h("td", {}, String(i + 1)),
+              h("td", {}, `${num(s.start_s)}–${s.end_s === null || s.end_s === undefined ? "end" : num(s.end_s)}`),
+              h("td", { class: "num" }, num(s.true_force_n)),
+              h("td", { class: "num" }, num(s.true_torque_nm)),
+              h("td", { class: "num" }, num(s.mean_td_hat_nm)),
+              h("td", { class: "num" }, err === null ? "—" : num(err, 3)),
+              h("td", { class: "num" }, num(s.std_td_hat_nm, 3)),
+              h("td", { class: "num" }, String(s.samples)),
+            );
+          }),
+        ),
+      ),
+    ),
+  );
+  return sec;
+}
+

@@ -1,0 +1,141 @@
+// #/timing/ID: the loop timing of a run: jitter percentiles, overruns, round trips and link
+// counters, the timing verdicts, and the period jitter histogram with the overrun threshold.
+
+import { api, h, num } from "../util.js";
+import { histogramPlot } from "../plots.js";
+import { section, metaList, criterionCard } from "./common.js";
+
+
+/** Bin edges (µs) for the jitter histogram: 1-2-5 per decade. */
+const JITTER_EDGES = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, 20000, 50000, 100000, 200000, 500000];
+
+/**
+ * Regroups the stored `(bucket_upper_us, count)` pairs into 1-2-5 bins. Bin 0 is "≤ 1 µs", bin
+ * `i` holds the buckets with `JITTER_EDGES[i-1] < upper <= JITTER_EDGES[i]`, a last bin the rest.
+ * The bins reach at least the one holding `reach_us` (the period: the overrun threshold stays on
+ * the axis even when every period was on time).
+ */
+export function jitterBins(buckets, reach_us = 0) {
+  if (!buckets.length) return { labels: [], counts: [] };
+  const max = Math.max(...buckets.map(([u]) => u));
+  let n = JITTER_EDGES.findIndex((e) => e >= max);
+  if (n < 0) n = JITTER_EDGES.length - 1;
+  const reach = JITTER_EDGES.findIndex((e) => reach_us < e);
+  if (reach > n) n = reach;
+  const counts = new Array(n + 2).fill(0);
+  for (const [upper, c] of buckets) {
+    let i = JITTER_EDGES.findIndex((e) => upper <= e);
+    if (i < 0) i = n + 1;
+    counts[Math.min(i, n + 1)] += c;
+  }
+  const labels = counts.map((_, i) =>
+    i === 0 ? `≤ ${JITTER_EDGES[0]}` : i <= n ? `${JITTER_EDGES[i - 1]}–${JITTER_EDGES[i]}` : `> ${JITTER_EDGES[n]}`);
+  // Drop an empty overflow bin.
+  if (counts[counts.length - 1] === 0) {
+    counts.pop();
+    labels.pop();
+  }
+  return { labels, counts };
+}
+
+/**
+ * Where a jitter of `us` sits on the histogram's x axis (bin `i` spans `i - 0.5 .. i + 0.5`),
+ * log-interpolated within its 1-2-5 bin; null past the bins drawn.
+ */
+export function jitterPosition(us, nBins) {
+  const i = JITTER_EDGES.findIndex((e) => us < e);
+  if (i < 0) return null;
+  const x = i === 0
+    ? -0.5 + us / JITTER_EDGES[0]
+    : i - 0.5 + Math.log(us / JITTER_EDGES[i - 1]) / Math.log(JITTER_EDGES[i] / JITTER_EDGES[i - 1]);
+  return x <= nBins - 0.5 ? x : null;
+}
+
+export async function timingView(root, [id], ctx) {
+  const { run, criteria } = await api(`/api/runs/${id}`, { signal: ctx.signal });
+  const spec = run.run_spec || {};
+  const mode = (spec.timing && spec.timing.mode) || "lockstep";
+  const rate = (spec.timing && spec.timing.rate_hz) || 1000;
+  const t = run.timing;
+  root.append(
+    h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Campaigns"), " › ", h("a", { href: `#/campaign/${run.campaign_id}` }, `campaign ${run.campaign_id}`), " › ", h("a", { href: `#/run/${id}` }, `run ${id}`), " › timing"),
+    h("h1", {}, `Timing: run ${id} (${run.label})`),
+  );
+  if (!t) {
+    root.append(h("p", { class: "message message-info" }, `No timing recorded yet (the run is ${run.status}).`));
+    return;
+  }
+  if (mode !== "realtime") {
+    root.append(h("p", { class: "message message-info" }, "A lockstep run has no deadlines: no jitter and no overruns are measured. Link figures below."));
+  }
+  const period = 1e6 / rate;
+  const samples = (run.metrics && run.metrics.samples) || null;
+  const rt = run.realtime || {};
+  const card = (label, value, extra) => h("div", { class: "stat" }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), extra ? h("div", { class: "muted" }, extra) : null);
+  const us = (v) => (v === null || v === undefined ? "—" : `${num(v, 4)} µs`);
+  root.append(
+    section(
+      "Loop timing",
+      metaList([
+        ["Mode", `${mode} at ${rate} Hz (period ${num(period)} µs)`],
+        ["Link", run.link],
+        ["Real-time setup", mode === "realtime"
+          ? `SCHED_FIFO ${rt.sched_fifo ? "yes" : "no"} · memory locked ${rt.memory_locked ? "yes" : "no"} · CPU ${rt.cpu ?? "any"} · spin window ${rt.spin_window_us ?? "—"} µs`
+          : "—"],
+      ]),
+      h(
+        "div",
+        { class: "stats", id: "timing-stats" },
+        card("jitter p50", us(t.period_jitter_p50_us)),
+        card("jitter p99", us(t.period_jitter_p99_us), t.period_jitter_p99_us != null ? `${num((100 * t.period_jitter_p99_us) / period, 3)} % of the period` : null),
+        card("jitter max", us(t.period_jitter_max_us)),
+        card("overruns", t.overruns == null ? "—" : String(t.overruns), t.overruns != null && samples ? `${num((100 * t.overruns) / samples, 3)} % of ${samples} periods` : null),
+        card("RTT p50", us(t.rtt_p50_us)),
+        card("RTT p99", us(t.rtt_p99_us)),
+        card("late replies", String(t.late_replies)),
+        card("frames lost", String(t.frames_lost)),
+        card("CRC errors", String(t.crc_errors)),
+      ),
+    ),
+  );
+  const timingNames = new Set(["period_jitter_p50_us", "period_jitter_p99_us", "period_jitter_max_us", "overruns", "rtt_p50_us", "rtt_p99_us", "frames_lost", "crc_errors", "late_replies"]);
+  const tc = criteria.filter((c) => timingNames.has(c.metric));
+  if (tc.length) root.append(section("Timing verdicts", h("ul", { class: "criteria" }, tc.map(criterionCard))));
+  const buckets = t.jitter_histogram || [];
+  if (buckets.length) {
+    const realtime = mode === "realtime";
+    const { labels, counts } = jitterBins(buckets, realtime ? period : 0);
+    // A period woken a whole period late is an overrun (server/src/rig/realtime.rs).
+    const threshold = realtime ? jitterPosition(period, labels.length) : null;
+    const box = h("div", { class: "plots" });
+    root.append(
+      section(
+        "Period jitter histogram",
+        h("p", { class: "muted" }, `|period − ${num(period)} µs| of every control period, in 1-2-5 bins; counts on a log axis.`,
+          threshold === null ? null : ` The dashed line is the overrun threshold: one period (${num(period)} µs) late.`),
+        box,
+        h(
+          "details",
+          {},
+          h("summary", {}, `Stored buckets (${buckets.length}, exact below 1024 µs)`),
+          h("table", { class: "data compact", id: "jitter-buckets" },
+            h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Up to [µs]"), h("th", { scope: "col" }, "Periods [count]"))),
+            h("tbody", {}, buckets.map(([u, c]) => h("tr", {}, h("td", { class: "num" }, num(u, 6)), h("td", { class: "num" }, String(c)))))),
+        ),
+      ),
+    );
+    const p = histogramPlot(box, {
+      name: "timing-jitter",
+      title: "Period jitter",
+      labels,
+      counts,
+      xLabel: "jitter |period − nominal| [µs]",
+      yLabel: "periods [count]",
+      markers: threshold === null ? [] : [{ at: threshold, value: period, label: `overrun: ${num(period)} µs` }],
+    });
+    ctx.onCleanup(() => p.destroy());
+  } else if (mode === "realtime") {
+    root.append(h("p", { class: "muted" }, "No jitter histogram was stored for this run."));
+  }
+}
+
