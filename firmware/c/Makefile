@@ -2,7 +2,9 @@
 #
 #   make -C firmware/c            build/wiprig-fw-c (the firmware on a serial port / PTY)
 #   make -C firmware/c test       strict build, unit tests (+ ASan/UBSan variant), float-free
-#                                 check of the core, header freshness check
+#                                 check of the core, header freshness and design checks, the
+#                                 differential test vs Rust, and a build against a header
+#                                 designed for another parameter set (check-other-params)
 #   make -C firmware/c clean
 #   make GAINS_HEADER=path/to/wiprig_gains.h   build against another design header
 #
@@ -28,6 +30,8 @@ INCS = -Iinclude -Igenerated -I$(PROTO)/include
 DEFS = -DWFW_GAINS_HEADER='"$(GAINS_ABS)"' -DWFW_GAINS_HEADER_PATH='"$(GAINS_HEADER)"'
 TEST_SRCS = test/test_wfw.c
 TEST_HDRS = $(wildcard test/*.h)
+# The design-header check (test/test_header.c): the core without the main loop (no HAL).
+HEADER_TEST_SRCS = src/wfw_q.c src/wfw_controller.c src/wfw_session.c $(PROTO_SRCS) test/test_header.c
 
 # Host-only extra check: on x86-64, -mgeneral-regs-only makes any floating-point operation in
 # the core a compile error (the F2808 has no FPU; the core must not need one).
@@ -37,7 +41,8 @@ HAVE_ASAN := $(shell t=$$(mktemp) && printf 'int main(void){return 0;}\n' | \
 	$(CC) -fsanitize=address,undefined -x c - -o $$t >/dev/null 2>&1 && $$t >/dev/null 2>&1 && echo yes; \
 	rm -f $$t)
 
-.PHONY: all test clean gains-info check-header check-nofloat check-rust-diff
+.PHONY: all test clean gains-info check-header check-nofloat check-rust-diff check-design-header \
+	check-other-params
 .DELETE_ON_ERROR:
 
 all: gains-info $(BUILD)/wiprig-fw-c
@@ -67,14 +72,20 @@ $(BUILD)/asan/test_wfw: $(CORE_SRCS) $(PROTO_SRCS) $(TEST_SRCS) $(TEST_HDRS) $(H
 	$(CC) $(WARN) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer \
 		$(INCS) -Itest $(DEFS) $(CORE_SRCS) $(PROTO_SRCS) $(TEST_SRCS) -o $@
 
+$(BUILD)/test/test_header: $(HEADER_TEST_SRCS) $(HDRS) Makefile
+	@mkdir -p $(@D)
+	$(CC) $(WARN) $(CFLAGS) $(INCS) $(DEFS) $(HEADER_TEST_SRCS) -o $@
+
 TEST_BINS = $(BUILD)/test/test_wfw
 ifeq ($(HAVE_ASAN),yes)
 TEST_BINS += $(BUILD)/asan/test_wfw
 endif
 
-test: gains-info check-nofloat $(BUILD)/nofpu.stamp $(TEST_BINS) $(BUILD)/wiprig-fw-c check-header
+test: gains-info check-nofloat $(BUILD)/nofpu.stamp $(TEST_BINS) $(BUILD)/wiprig-fw-c check-header \
+		check-design-header
 	@set -e; for b in $(TEST_BINS); do echo "== $$b"; $$b; done
 	@$(MAKE) --no-print-directory check-rust-diff
+	@$(MAKE) --no-print-directory check-other-params
 	@echo "== C firmware tests passed ($(words $(TEST_BINS)) variant(s)$(if $(filter yes,$(HAVE_ASAN)),, ; ASan/UBSan unavailable here))"
 
 # No floating-point type anywhere in the core (src/, include/, the generated constants).
@@ -89,9 +100,22 @@ check-rust-diff: $(BUILD)/wiprig-fw-c
 	@if command -v python3 >/dev/null 2>&1; then python3 tools/diff_vs_rust.py --bound; \
 	else echo "== Rust differential test skipped: no python3"; fi
 
+# The core built against $(GAINS_HEADER) runs its design (test/test_header.c), and the header's
+# observer bases, r and d match an independent linearization of its Params line.
+check-design-header: $(BUILD)/test/test_header
+	@$(BUILD)/test/test_header > $(BUILD)/test/test_header.out
+	@if command -v python3 >/dev/null 2>&1; then python3 tools/check_design_header.py $(GAINS_HEADER); \
+	else echo "== design header derivation check skipped: no python3"; fi
+
+# A header designed for test/other_params.json: bases, core build, differential test vs the Rust
+# firmware designed for the same file (skipped without the wiprig binary).
+check-other-params:
+	@sh tools/check_other_params.sh $(MAKE)
+
 # The checked-in header must equal a freshly generated one (skipped without the wiprig binary).
 check-header:
 	@sh tools/check_gains_header.sh $(GAINS_HEADER)
 
 clean:
-	rm -rf $(BUILD)/test $(BUILD)/asan $(BUILD)/nofpu $(BUILD)/nofpu.stamp $(BUILD)/wiprig-fw-c
+	rm -rf $(BUILD)/test $(BUILD)/asan $(BUILD)/nofpu $(BUILD)/nofpu.stamp $(BUILD)/wiprig-fw-c \
+		$(BUILD)/other

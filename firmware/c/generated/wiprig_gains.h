@@ -13,6 +13,9 @@
  * F_hat[k] = z[k] + L . y[k] (N, positive toward -x), y = x, u = applied voltage.
  * Fixed point: value = integer / 2^QBITS; each quantity states its format below.
  * Define WIPRIG_DESIGN_FLOAT for the double values (NAME_F).
+ * Besides the gains, the header carries every other design-dependent constant of the
+ * firmware (reference::firmware_spec): the unit-pole observer bases of all three choices,
+ * r and d, the sensing filter constants and the HFMC defaults.
  */
 #ifndef WIPRIG_DESIGN_H
 #define WIPRIG_DESIGN_H
@@ -75,6 +78,111 @@
 #define WIPRIG_V_MAX_QBITS 25
 #define WIPRIG_V_MAX_Q ((int32_t)805306368L) /* 2.4000000000000000e1 */
 
+/* ---- Unit-pole observer bases (ObserverBasis, L1 W = 1), per choice: L = p L1,
+ * a_z = exp(-p T), g_y = -(1 - a_z)(p L1 + L1 A), g_u = -(1 - a_z) L1 B, for any pole p. */
+
+/* moment observer: unit-pole gain L1 (N s per state unit): Q27 (resolution 7.451e-9, range +-1.6000e1; max |x| = 6.776471e0, max quantization error 1.578e-9 = 2.328e-10 relative) */
+#define WIPRIG_OBS_MOMENT_L1_QBITS 27
+#define WIPRIG_OBS_MOMENT_L1_Q { ((int32_t)0L), ((int32_t)-300410856L), ((int32_t)0L), ((int32_t)-909522486L) }
+#define WIPRIG_OBS_MOMENT_L1_Q0 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_MOMENT_L1_Q1 ((int32_t)-300410856L) /* -2.2382352941176475e0 */
+#define WIPRIG_OBS_MOMENT_L1_Q2 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_MOMENT_L1_Q3 ((int32_t)-909522486L) /* -6.7764705882352958e0 */
+
+/* moment observer: L1 A (N per state unit): Q23 (resolution 1.192e-7, range +-2.5600e2; max |x| = 9.232941e1, max quantization error 1.963e-8 = 2.127e-10 relative) */
+#define WIPRIG_OBS_MOMENT_L1A_QBITS 23
+#define WIPRIG_OBS_MOMENT_L1A_Q { ((int32_t)0L), ((int32_t)0L), ((int32_t)-774515242L), ((int32_t)0L) }
+#define WIPRIG_OBS_MOMENT_L1A_Q0 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_MOMENT_L1A_Q1 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_MOMENT_L1A_Q2 ((int32_t)-774515242L) /* -9.2329411764705924e1 */
+#define WIPRIG_OBS_MOMENT_L1A_Q3 ((int32_t)0L) /* 0.0000000000000000e0 */
+
+/* moment observer: L1 B (N per V): Q30 (resolution 9.313e-10, range +-2.0000e0; max |x| = 0.000000e0, max quantization error 0.000e0 = 0.000e0 relative) */
+#define WIPRIG_OBS_MOMENT_L1B_QBITS 30
+#define WIPRIG_OBS_MOMENT_L1B_Q ((int32_t)0L) /* 0.0000000000000000e0 */
+
+/* min-norm observer: unit-pole gain L1 (N s per state unit): Q27 (resolution 7.451e-9, range +-1.6000e1; max |x| = 6.822719e0, max quantization error 1.465e-9 = 2.148e-10 relative) */
+#define WIPRIG_OBS_MIN_NORM_L1_QBITS 27
+#define WIPRIG_OBS_MIN_NORM_L1_Q { ((int32_t)0L), ((int32_t)-20292120L), ((int32_t)0L), ((int32_t)-915729779L) }
+#define WIPRIG_OBS_MIN_NORM_L1_Q0 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_MIN_NORM_L1_Q1 ((int32_t)-20292120L) /* -1.5118807643780746e-1 */
+#define WIPRIG_OBS_MIN_NORM_L1_Q2 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_MIN_NORM_L1_Q3 ((int32_t)-915729779L) /* -6.8227185249080380e0 */
+
+/* min-norm observer: L1 A (N per state unit): Q22 (resolution 2.384e-7, range +-5.1200e2; max |x| = 1.436908e2, max quantization error 7.410e-8 = 5.157e-10 relative) */
+#define WIPRIG_OBS_MIN_NORM_L1A_QBITS 22
+#define WIPRIG_OBS_MIN_NORM_L1A_Q { ((int32_t)0L), ((int32_t)-303045460L), ((int32_t)-602682895L), ((int32_t)303045460L) }
+#define WIPRIG_OBS_MIN_NORM_L1A_Q0 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_MIN_NORM_L1A_Q1 ((int32_t)-303045460L) /* -7.2251668039441540e1 */
+#define WIPRIG_OBS_MIN_NORM_L1A_Q2 ((int32_t)-602682895L) /* -1.4369079954881187e2 */
+#define WIPRIG_OBS_MIN_NORM_L1A_Q3 ((int32_t)303045460L) /* 7.2251668039441540e1 */
+
+/* min-norm observer: L1 B (N per V): Q23 (resolution 1.192e-7, range +-2.5600e2; max |x| = 7.268779e1, max quantization error 3.718e-9 = 5.115e-11 relative) */
+#define WIPRIG_OBS_MIN_NORM_L1B_QBITS 23
+#define WIPRIG_OBS_MIN_NORM_L1B_Q ((int32_t)609749417L) /* 7.2687794808291287e1 */
+
+/* wheel-row observer: unit-pole gain L1 (N s per state unit): Q27 (resolution 7.451e-9, range +-1.6000e1; max |x| = 6.693333e0, max quantization error 2.086e-9 = 3.117e-10 relative) */
+#define WIPRIG_OBS_WHEEL_ROW_L1_QBITS 27
+#define WIPRIG_OBS_WHEEL_ROW_L1_Q { ((int32_t)0L), ((int32_t)-803964191L), ((int32_t)0L), ((int32_t)-898363993L) }
+#define WIPRIG_OBS_WHEEL_ROW_L1_Q0 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_WHEEL_ROW_L1_Q1 ((int32_t)-803964191L) /* -5.9900000000000020e0 */
+#define WIPRIG_OBS_WHEEL_ROW_L1_Q2 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_WHEEL_ROW_L1_Q3 ((int32_t)-898363993L) /* -6.6933333333333351e0 */
+
+/* wheel-row observer: L1 A (N per state unit): Q22 (resolution 2.384e-7, range +-5.1200e2; max |x| = 1.298827e2, max quantization error 7.884e-8 = 6.070e-10 relative) */
+#define WIPRIG_OBS_WHEEL_ROW_L1A_QBITS 22
+#define WIPRIG_OBS_WHEEL_ROW_L1A_Q { ((int32_t)0L), ((int32_t)544767388L), ((int32_t)0L), ((int32_t)-544767388L) }
+#define WIPRIG_OBS_WHEEL_ROW_L1A_Q0 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_WHEEL_ROW_L1A_Q1 ((int32_t)544767388L) /* 1.2988266666666672e2 */
+#define WIPRIG_OBS_WHEEL_ROW_L1A_Q2 ((int32_t)0L) /* 0.0000000000000000e0 */
+#define WIPRIG_OBS_WHEEL_ROW_L1A_Q3 ((int32_t)-544767388L) /* -1.2988266666666672e2 */
+
+/* wheel-row observer: L1 B (N per V): Q22 (resolution 2.384e-7, range +-5.1200e2; max |x| = 1.306667e2, max quantization error 7.947e-8 = 6.082e-10 relative) */
+#define WIPRIG_OBS_WHEEL_ROW_L1B_QBITS 22
+#define WIPRIG_OBS_WHEEL_ROW_L1B_Q ((int32_t)-548055723L) /* -1.3066666666666674e2 */
+
+/* ---- Firmware settings (reference::firmware_spec: SensingConfig, HfmcConfig, params) ---- */
+
+/* Samples averaged at start for the gyro bias (SensingConfig.bias_calibration_samples). */
+#define WIPRIG_BIAS_CALIBRATION_SAMPLES 200L
+/* Encoder signs, left and right (SensingConfig.encoder_sign): +1 or -1. */
+#define WIPRIG_ENCODER_SIGN_LEFT 1
+#define WIPRIG_ENCODER_SIGN_RIGHT 1
+/* HFMC on at power-up (HfmcConfig.enabled; Configure may switch it). */
+#define WIPRIG_HFMC_ENABLED 1
+
+/* wheel radius r (m), for the accelerometer's axle-acceleration compensation: Q30 (resolution 9.313e-10, range +-2.0000e0; max |x| = 1.500000e-1, max quantization error 3.725e-10 = 2.484e-9 relative) */
+#define WIPRIG_WHEEL_RADIUS_QBITS 30
+#define WIPRIG_WHEEL_RADIUS_Q ((int32_t)161061274L) /* 1.4999999999999999e-1 */
+
+/* push height d above the axle (m), where F_hat acts: Q30 (resolution 9.313e-10, range +-2.0000e0; max |x| = 7.000000e-1, max quantization error 1.863e-10 = 2.661e-10 relative) */
+#define WIPRIG_PUSH_HEIGHT_QBITS 30
+#define WIPRIG_PUSH_HEIGHT_Q ((int32_t)751619277L) /* 6.9999999999999996e-1 */
+
+/* complementary-filter time constant (s): Q28 (resolution 3.725e-9, range +-8.0000e0; max |x| = 2.000000e0, max quantization error 0.000e0 = 0.000e0 relative) */
+#define WIPRIG_COMPLEMENTARY_TAU_S_QBITS 28
+#define WIPRIG_COMPLEMENTARY_TAU_S_Q ((int32_t)536870912L) /* 2.0000000000000000e0 */
+
+/* encoder-rate low-pass time constant (s): Q30 (resolution 9.313e-10, range +-2.0000e0; max |x| = 4.000000e-3, max quantization error 2.757e-10 = 6.892e-8 relative) */
+#define WIPRIG_RATE_FILTER_TAU_S_QBITS 30
+#define WIPRIG_RATE_FILTER_TAU_S_Q ((int32_t)4294967L) /* 4.0000000000000001e-3 */
+
+/* axle-acceleration low-pass time constant (s): Q30 (resolution 9.313e-10, range +-2.0000e0; max |x| = 5.000000e-2, max quantization error 1.863e-10 = 3.725e-9 relative) */
+#define WIPRIG_AXLE_ACCEL_TAU_S_QBITS 30
+#define WIPRIG_AXLE_ACCEL_TAU_S_Q ((int32_t)53687091L) /* 5.0000000000000003e-2 */
+
+/* HFMC default gain H (rad per N s): phi_ref = H integral(deadzone(F_hat)) dt: Q30 (resolution 9.313e-10, range +-2.0000e0; max |x| = 4.000000e-1, max quantization error 3.725e-10 = 9.313e-10 relative) */
+#define WIPRIG_HFMC_H_QBITS 30
+#define WIPRIG_HFMC_H_Q ((int32_t)-429496730L) /* -4.0000000000000002e-1 */
+
+/* HFMC default dead zone, lower edge (N): Q27 (resolution 7.451e-9, range +-1.6000e1; max |x| = 5.000000e0, max quantization error 0.000e0 = 0.000e0 relative) */
+#define WIPRIG_HFMC_DEAD_ZONE_LOWER_QBITS 27
+#define WIPRIG_HFMC_DEAD_ZONE_LOWER_Q ((int32_t)671088640L) /* 5.0000000000000000e0 */
+
+/* HFMC default dead zone, upper edge (N): Q26 (resolution 1.490e-8, range +-3.2000e1; max |x| = 1.500000e1, max quantization error 0.000e0 = 0.000e0 relative) */
+#define WIPRIG_HFMC_DEAD_ZONE_UPPER_QBITS 26
+#define WIPRIG_HFMC_DEAD_ZONE_UPPER_Q ((int32_t)1006632960L) /* 1.5000000000000000e1 */
+
 #ifdef WIPRIG_DESIGN_FLOAT
 #define WIPRIG_K_D_F { -9.6585723611620260e0, -9.1690888158638018e0, -1.2811767936547744e2, -3.3553351942841608e1 }
 #define WIPRIG_K_D_F0 (-9.6585723611620260e0)
@@ -101,6 +209,47 @@
 #define WIPRIG_OBS_POLE_F (2.0000000000000000e1)
 #define WIPRIG_PERIOD_S_F (1.0000000000000000e-3)
 #define WIPRIG_V_MAX_F (2.4000000000000000e1)
+#define WIPRIG_OBS_MOMENT_L1_F { 0.0000000000000000e0, -2.2382352941176475e0, 0.0000000000000000e0, -6.7764705882352958e0 }
+#define WIPRIG_OBS_MOMENT_L1_F0 (0.0000000000000000e0)
+#define WIPRIG_OBS_MOMENT_L1_F1 (-2.2382352941176475e0)
+#define WIPRIG_OBS_MOMENT_L1_F2 (0.0000000000000000e0)
+#define WIPRIG_OBS_MOMENT_L1_F3 (-6.7764705882352958e0)
+#define WIPRIG_OBS_MOMENT_L1A_F { 0.0000000000000000e0, 0.0000000000000000e0, -9.2329411764705924e1, 0.0000000000000000e0 }
+#define WIPRIG_OBS_MOMENT_L1A_F0 (0.0000000000000000e0)
+#define WIPRIG_OBS_MOMENT_L1A_F1 (0.0000000000000000e0)
+#define WIPRIG_OBS_MOMENT_L1A_F2 (-9.2329411764705924e1)
+#define WIPRIG_OBS_MOMENT_L1A_F3 (0.0000000000000000e0)
+#define WIPRIG_OBS_MOMENT_L1B_F (0.0000000000000000e0)
+#define WIPRIG_OBS_MIN_NORM_L1_F { 0.0000000000000000e0, -1.5118807643780746e-1, 0.0000000000000000e0, -6.8227185249080380e0 }
+#define WIPRIG_OBS_MIN_NORM_L1_F0 (0.0000000000000000e0)
+#define WIPRIG_OBS_MIN_NORM_L1_F1 (-1.5118807643780746e-1)
+#define WIPRIG_OBS_MIN_NORM_L1_F2 (0.0000000000000000e0)
+#define WIPRIG_OBS_MIN_NORM_L1_F3 (-6.8227185249080380e0)
+#define WIPRIG_OBS_MIN_NORM_L1A_F { 0.0000000000000000e0, -7.2251668039441540e1, -1.4369079954881187e2, 7.2251668039441540e1 }
+#define WIPRIG_OBS_MIN_NORM_L1A_F0 (0.0000000000000000e0)
+#define WIPRIG_OBS_MIN_NORM_L1A_F1 (-7.2251668039441540e1)
+#define WIPRIG_OBS_MIN_NORM_L1A_F2 (-1.4369079954881187e2)
+#define WIPRIG_OBS_MIN_NORM_L1A_F3 (7.2251668039441540e1)
+#define WIPRIG_OBS_MIN_NORM_L1B_F (7.2687794808291287e1)
+#define WIPRIG_OBS_WHEEL_ROW_L1_F { 0.0000000000000000e0, -5.9900000000000020e0, 0.0000000000000000e0, -6.6933333333333351e0 }
+#define WIPRIG_OBS_WHEEL_ROW_L1_F0 (0.0000000000000000e0)
+#define WIPRIG_OBS_WHEEL_ROW_L1_F1 (-5.9900000000000020e0)
+#define WIPRIG_OBS_WHEEL_ROW_L1_F2 (0.0000000000000000e0)
+#define WIPRIG_OBS_WHEEL_ROW_L1_F3 (-6.6933333333333351e0)
+#define WIPRIG_OBS_WHEEL_ROW_L1A_F { 0.0000000000000000e0, 1.2988266666666672e2, 0.0000000000000000e0, -1.2988266666666672e2 }
+#define WIPRIG_OBS_WHEEL_ROW_L1A_F0 (0.0000000000000000e0)
+#define WIPRIG_OBS_WHEEL_ROW_L1A_F1 (1.2988266666666672e2)
+#define WIPRIG_OBS_WHEEL_ROW_L1A_F2 (0.0000000000000000e0)
+#define WIPRIG_OBS_WHEEL_ROW_L1A_F3 (-1.2988266666666672e2)
+#define WIPRIG_OBS_WHEEL_ROW_L1B_F (-1.3066666666666674e2)
+#define WIPRIG_WHEEL_RADIUS_F (1.4999999999999999e-1)
+#define WIPRIG_PUSH_HEIGHT_F (6.9999999999999996e-1)
+#define WIPRIG_COMPLEMENTARY_TAU_S_F (2.0000000000000000e0)
+#define WIPRIG_RATE_FILTER_TAU_S_F (4.0000000000000001e-3)
+#define WIPRIG_AXLE_ACCEL_TAU_S_F (5.0000000000000003e-2)
+#define WIPRIG_HFMC_H_F (-4.0000000000000002e-1)
+#define WIPRIG_HFMC_DEAD_ZONE_LOWER_F (5.0000000000000000e0)
+#define WIPRIG_HFMC_DEAD_ZONE_UPPER_F (1.5000000000000000e1)
 #endif /* WIPRIG_DESIGN_FLOAT */
 
 #endif /* WIPRIG_DESIGN_H */

@@ -47,15 +47,11 @@ extern "C" {
 #define WFW_Z_Q 32
 
 /*
- * Firmware filter constants (SensingConfig::default() in controller/sensing.rs, as the Rust
- * binary uses them), as integers.
+ * Everything design-dependent (the gains, the observer bases of all three choices, the wheel
+ * radius, the filter time constants, the gyro-bias sample count, the encoder signs and the HFMC
+ * defaults) comes from the design header (`wiprig design --emit c-header`, WFW_GAINS_HEADER),
+ * as reference::firmware_spec gives them to the Rust firmware; see wfw_controller.c.
  */
-#define WFW_COMPLEMENTARY_TAU_US 2000000L /* complementary_tau_s = 2.0 */
-#define WFW_RATE_FILTER_TAU_US 4000L      /* rate_filter_tau_s = 0.004 */
-#define WFW_AXLE_ACCEL_TAU_US 50000L      /* axle_accel_tau_s = 0.05 */
-#define WFW_BIAS_CALIBRATION_SAMPLES 200u /* bias_calibration_samples */
-#define WFW_ENCODER_SIGN_LEFT 1           /* encoder_sign = [1, 1] */
-#define WFW_ENCODER_SIGN_RIGHT 1
 
 /* Observer choices (ObserverChoice::index; the wire's ObserverKind codes are the same). */
 #define WFW_OBSERVER_MOMENT 0

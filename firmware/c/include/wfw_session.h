@@ -76,7 +76,8 @@ typedef struct {
     uint64_t last_unlinked_fault_us;
 } wfw_session;
 
-/** The firmware defaults (design header pole and observer choice; HFMC on, H = -0.4, 5-15 N). */
+/** The firmware defaults, all from the design header: observer choice and pole, HFMC on/off, H
+ * and the dead zone (reference: moment, 20 /s, on, H = -0.4, 5-15 N). */
 void wfw_default_settings(wfw_settings *s);
 /** A session in Unlinked with the given defaults. */
 void wfw_session_init(wfw_session *s, const wfw_settings *defaults);

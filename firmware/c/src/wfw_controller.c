@@ -15,9 +15,34 @@
 /* Guard bits of the int64 dot-product accumulators. */
 #define G_BITS 16
 
-static const int32_t obs_l1[3][4] = WFW_OBS_L1_Q;
-static const int32_t obs_l1a[3][4] = WFW_OBS_L1A_Q;
-static const int32_t obs_l1b[3] = WFW_OBS_L1B_Q;
+#ifndef WIPRIG_OBS_WHEEL_ROW_L1B_Q
+#error "the design header lacks the observer bases and firmware settings: regenerate it with `wiprig design --emit c-header`"
+#endif
+#if (WIPRIG_ENCODER_SIGN_LEFT != 1 && WIPRIG_ENCODER_SIGN_LEFT != -1) || \
+    (WIPRIG_ENCODER_SIGN_RIGHT != 1 && WIPRIG_ENCODER_SIGN_RIGHT != -1)
+#error "the design header's encoder signs must be +1 or -1"
+#endif
+
+/* The unit-pole observer basis of one choice (ObserverBasis), each part in its header Q. */
+typedef struct {
+    int32_t l1[4];
+    int32_t l1a[4];
+    int32_t l1b;
+    int l1_q;
+    int l1a_q;
+    int l1b_q;
+} obs_basis;
+
+/* Per choice in ObserverChoice::index order (WFW_OBSERVER_*), from the design header. */
+static const obs_basis obs_bases[3] = {
+    {WIPRIG_OBS_MOMENT_L1_Q, WIPRIG_OBS_MOMENT_L1A_Q, WIPRIG_OBS_MOMENT_L1B_Q,
+     WIPRIG_OBS_MOMENT_L1_QBITS, WIPRIG_OBS_MOMENT_L1A_QBITS, WIPRIG_OBS_MOMENT_L1B_QBITS},
+    {WIPRIG_OBS_MIN_NORM_L1_Q, WIPRIG_OBS_MIN_NORM_L1A_Q, WIPRIG_OBS_MIN_NORM_L1B_Q,
+     WIPRIG_OBS_MIN_NORM_L1_QBITS, WIPRIG_OBS_MIN_NORM_L1A_QBITS, WIPRIG_OBS_MIN_NORM_L1B_QBITS},
+    {WIPRIG_OBS_WHEEL_ROW_L1_Q, WIPRIG_OBS_WHEEL_ROW_L1A_Q, WIPRIG_OBS_WHEEL_ROW_L1B_Q,
+     WIPRIG_OBS_WHEEL_ROW_L1_QBITS, WIPRIG_OBS_WHEEL_ROW_L1A_QBITS,
+     WIPRIG_OBS_WHEEL_ROW_L1B_QBITS},
+};
 static const int32_t design_k_d[4] = WIPRIG_K_D_Q;
 
 /* Q format of each entry of x = [phi, phi', theta, theta']. */
@@ -48,19 +73,20 @@ void wfw_observer_coefficients(int choice, int_least32_t pole_mrad_s, uint_least
 {
     wq_coef p = wq_ratio(pole_mrad_s, 1000);
     wq_coef k = wq_one_minus_exp_neg(wq_ratio(pole_mrad_s, (int64_t)1000 * (int64_t)rate_hz));
+    const obs_basis *b;
     int i;
     if (choice < 0 || choice > 2) {
         choice = 0;
     }
+    b = &obs_bases[choice];
     for (i = 0; i < 4; i++) {
-        wq_coef l = wq_mul(p, wq_from_q(obs_l1[choice][i], WFW_OBS_L1_QBITS));
-        /* p L1 + L1 A in Q32 (|.| < 2^15 for p <= 2000: < 2^47). */
-        int64_t v = q_shr_round(l.m, (int)l.q - 32) +
-                    (int64_t)obs_l1a[choice][i] * q_pow2(32 - WFW_OBS_L1A_QBITS);
+        wq_coef l = wq_mul(p, wq_from_q(b->l1[i], b->l1_q));
+        /* p L1 + L1 A in Q32 (the header's L1 A is at most Q30; |.| < 2^31). */
+        int64_t v = q_shr_round(l.m, (int)l.q - 32) + (int64_t)b->l1a[i] * q_pow2(32 - b->l1a_q);
         out->l[i] = l;
         out->g_y[i] = wq_neg(wq_mul(k, wq_from_q(v, 32)));
     }
-    out->g_u = wq_neg(wq_mul(k, wq_from_q(obs_l1b[choice], WFW_OBS_L1A_QBITS)));
+    out->g_u = wq_neg(wq_mul(k, wq_from_q(b->l1b, b->l1b_q)));
     out->k_z = k;
 }
 
@@ -82,6 +108,12 @@ void wfw_controller_reset(wfw_controller *c)
     s->obs_started = 0;
     s->z = 0;
     s->phi_ref = 0;
+}
+
+/* T / (tau + T) for tau = tau_q / 2^qbits seconds and T = 1 / rate. */
+static wq_coef lowpass_gain(int32_t tau_q, int qbits, int64_t rate)
+{
+    return wq_ratio(q_pow2(qbits), (int64_t)tau_q * rate + q_pow2(qbits));
 }
 
 static int32_t mn_to_q16(uint_least32_t mn)
@@ -106,12 +138,12 @@ void wfw_controller_configure(wfw_controller *c, const wfw_params *p)
     g->rel_per_count2 = wq_mul(two_pi, wq_ratio(1, 2 * (int64_t)p->encoder_counts_per_rev));
     g->rate_per_count2 = wq_mul(two_pi, wq_ratio(rate, 2 * (int64_t)p->encoder_counts_per_rev));
     g->dt = wq_ratio(1, rate);
-    /* T / (tau + T) = 1e6 / (tau_us rate + 1e6) */
-    g->comp_1ma = wq_ratio(1000000, WFW_COMPLEMENTARY_TAU_US * rate + 1000000);
-    g->rate_b = wq_ratio(1000000, WFW_RATE_FILTER_TAU_US * rate + 1000000);
-    g->axle_c = wq_ratio(1000000, WFW_AXLE_ACCEL_TAU_US * rate + 1000000);
-    g->wheel_r = wq_from_q(WFW_WHEEL_RADIUS_Q, WFW_WHEEL_RADIUS_QBITS);
-    g->bias_samples = WFW_BIAS_CALIBRATION_SAMPLES;
+    /* T / (tau + T) = 2^Q / (tau_Q rate + 2^Q), tau in the header's Q (int64: < 2^46) */
+    g->comp_1ma = lowpass_gain(WIPRIG_COMPLEMENTARY_TAU_S_Q, WIPRIG_COMPLEMENTARY_TAU_S_QBITS, rate);
+    g->rate_b = lowpass_gain(WIPRIG_RATE_FILTER_TAU_S_Q, WIPRIG_RATE_FILTER_TAU_S_QBITS, rate);
+    g->axle_c = lowpass_gain(WIPRIG_AXLE_ACCEL_TAU_S_Q, WIPRIG_AXLE_ACCEL_TAU_S_QBITS, rate);
+    g->wheel_r = wq_from_q(WIPRIG_WHEEL_RADIUS_Q, WIPRIG_WHEEL_RADIUS_QBITS);
+    g->bias_samples = (uint_least32_t)WIPRIG_BIAS_CALIBRATION_SAMPLES;
     wfw_observer_coefficients(p->observer, p->observer_pole_mrad_s, p->rate_hz, &g->obs);
     g->hfmc_enabled = p->hfmc_enabled != 0;
     /* H T = h_urad / (1e6 rate) rad per N per sample */
@@ -149,7 +181,7 @@ static void sensing_update(const wfw_config *g, wfw_state *s, const wfw_raw *raw
     int32_t gyro, theta_dot, fx, fz, a_axle, sin_th, cos_th, theta_acc, rel_rate_raw, phi_dot;
     int32_t theta_q24, phi_ddot_q16;
     int_least32_t raw_counts[2];
-    const int sign[2] = {WFW_ENCODER_SIGN_LEFT, WFW_ENCODER_SIGN_RIGHT};
+    const int sign[2] = {WIPRIG_ENCODER_SIGN_LEFT, WIPRIG_ENCODER_SIGN_RIGHT};
     int64_t dsum = 0, csum, rel;
     int i;
 

@@ -20,6 +20,13 @@ static int64_t to_units(int32_t v, int q, int64_t scale, int64_t lo, int64_t hi)
     return r < lo ? lo : (r > hi ? hi : r);
 }
 
+/* A force in Q qbits (N) as mN, negative values as 0. */
+static uint_least32_t to_mn(int32_t v, int qbits)
+{
+    int64_t mn = q_shr_round((int64_t)v * 1000, qbits);
+    return mn > 0 ? (uint_least32_t)mn : 0u;
+}
+
 void wfw_outbox_clear(wfw_outbox *o)
 {
     o->len = 0;
@@ -27,10 +34,15 @@ void wfw_outbox_clear(wfw_outbox *o)
 
 void wfw_default_settings(wfw_settings *s)
 {
-    s->hfmc_enabled = 1;
-    s->h_urad_per_ns = -400000L; /* HfmcConfig::default: h = -0.4 rad/(N s) */
-    s->dead_zone_lower_mn = 5000u;
-    s->dead_zone_upper_mn = 15000u;
+    /* The design header's HFMC defaults (HfmcConfig of the Rust build), in the wire's units:
+     * H in urad/(N s), the dead zone in mN. */
+    s->hfmc_enabled = WIPRIG_HFMC_ENABLED != 0;
+    s->h_urad_per_ns =
+        (int_least32_t)q_shr_round((int64_t)WIPRIG_HFMC_H_Q * 1000000, WIPRIG_HFMC_H_QBITS);
+    s->dead_zone_lower_mn =
+        to_mn(WIPRIG_HFMC_DEAD_ZONE_LOWER_Q, WIPRIG_HFMC_DEAD_ZONE_LOWER_QBITS);
+    s->dead_zone_upper_mn =
+        to_mn(WIPRIG_HFMC_DEAD_ZONE_UPPER_Q, WIPRIG_HFMC_DEAD_ZONE_UPPER_QBITS);
     s->observer = WIPRIG_DESIGN_OBSERVER_CHOICE;
     /* The design header's pole (rad/s, Q WIPRIG_OBS_POLE_QBITS) in mrad/s. */
     s->observer_pole_mrad_s =

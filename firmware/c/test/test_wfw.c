@@ -1,7 +1,8 @@
 /*
  * Unit tests of the C firmware core (host). Integers only, like the core: expected values are
- * closed forms, figures computed independently in Python (tools/gen_constants.py, and the
- * numbers quoted below with the expression that produced them), the design header's own
+ * closed forms, figures computed independently in Python (tools/check_design_header.py's
+ * linearization, and the numbers quoted below with the expression that produced them), the
+ * design header's own
  * coefficients, and the Rust firmware's replies to a recorded sensor stream (test/ref_rust.h,
  * from tools/diff_vs_rust.py). Frames are built and parsed with the protocol library.
  */
@@ -150,8 +151,9 @@ static void test_observer_coefficients(void)
     }
     CHECK_NEAR(coef_q(c.k_z, WIPRIG_OBS_A_Z_QBITS), (1L << WIPRIG_OBS_A_Z_QBITS) - WIPRIG_OBS_A_Z_Q, 4);
     CHECK_NEAR(coef_q(c.g_u, WIPRIG_OBS_G_U_QBITS), WIPRIG_OBS_G_U_Q, 4);
-    /* The other two choices at p = 20, 1 kHz: L, g_y, g_u = -(1 - e^-pT) L1 B from
-     * tools/gen_constants.py's independent linearization (Q28; L in Q22). */
+    /* The other two choices at p = 20, 1 kHz, for the reference parameters (the checked-in
+     * header): L, g_y, g_u = -(1 - e^-pT) L1 B from the independent linearization of
+     * tools/check_design_header.py (Q28; L in Q22). Any header: test/test_header.c. */
     wfw_observer_coefficients(WFW_OBSERVER_MIN_NORM, 20000, 1000, &c);
     CHECK_NEAR(coef_q(c.l[3], 22), -572331112L, 64);
     CHECK_NEAR(coef_q(c.g_y[1], 28), 400117374L, 64);

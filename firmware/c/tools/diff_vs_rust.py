@@ -9,12 +9,15 @@ at a time in lockstep. The replies are compared field by field. In closed loop (
 two trajectories drift apart as soon as one encoder count flips differently; open loop, every
 difference is the C firmware's fixed-point arithmetic alone.
 
-    python3 tools/diff_vs_rust.py [--c BIN] [--rust BIN] [--samples N] [--bound]
-                                  [--emit-header FILE]
+    python3 tools/diff_vs_rust.py [--c BIN] [--rust BIN] [--rust-arg ARG ...] [--samples N]
+                                  [--bound] [--emit-header FILE]
 
 --bound exits 1 if a difference exceeds the bounds below (used by `make test` when the Rust
 binary is built). --emit-header writes the stream and the Rust replies as a C header for the
 C unit tests (test/ref_rust.h), so they can check the controller without any Rust binary.
+--rust-arg passes an argument on to the Rust firmware (repeatable): with
+`--rust-arg=--params --rust-arg=FILE` it is designed for FILE, to compare with a C build against
+a header of `wiprig design --params FILE --emit c-header` (tools/check_other_params.sh).
 """
 import argparse
 import math
@@ -92,13 +95,13 @@ HELLO_ACK, CONFIGURE_ACK, CONFIGURE_REFUSED, ACTUATOR = 0x81, 0x82, 0x83, 0x84
 
 
 class Dut:
-    def __init__(self, program, name):
+    def __init__(self, program, name, args=()):
         self.name = name
         master, slave = pty.openpty()
         tty.setraw(master)
         self.master = master
         path = os.ttyname(slave)
-        self.proc = subprocess.Popen([program, "--port", path], stdin=subprocess.DEVNULL,
+        self.proc = subprocess.Popen([program, "--port", path, *args], stdin=subprocess.DEVNULL,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         line = self.proc.stderr.readline().decode(errors="replace")
         os.close(slave)
@@ -190,8 +193,8 @@ def stream(n, seed=7):
 
 # --- running both ---------------------------------------------------------------------------
 
-def run(program, name, samples, configure):
-    d = Dut(program, name)
+def run(program, name, samples, configure, args=()):
+    d = Dut(program, name, args)
     seq = 0
     d.send(b"\x00" + frame(HELLO, seq, struct.pack("<BBIIII", 1, 0, RATE, CPR, GYRO_NRAD,
                                                          ACCEL_NM)))
@@ -294,6 +297,7 @@ def main():
     built = [os.path.join(ROOT, "target", p, "wiprig-firmware") for p in ("release", "debug")]
     ap.add_argument("--rust", default=os.environ.get(
         "WIPRIG_FIRMWARE_RS", next((b for b in built if os.access(b, os.X_OK)), built[0])))
+    ap.add_argument("--rust-arg", action="append", default=[])
     ap.add_argument("--samples", type=int, default=3000)
     ap.add_argument("--bound", action="store_true")
     ap.add_argument("--emit-header")
@@ -305,7 +309,7 @@ def main():
     samples = stream(a.samples)
     ok = True
     for label, cfg in CASES:
-        fw_r, rep_r, _ = run(a.rust, "rust", samples, cfg)
+        fw_r, rep_r, _ = run(a.rust, "rust", samples, cfg, a.rust_arg)
         cases_replies.append((label, cfg, rep_r))
         if a.emit_header:
             continue

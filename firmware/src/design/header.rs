@@ -14,6 +14,21 @@
 //! Qb signal is shifted right by a to stay in Qb. Nothing here assumes a particular signal
 //! format; the firmware chooses those.
 //!
+//! # Content
+//!
+//! Everything design-dependent that the fixed-point firmware needs, so that a header designed
+//! for any `--params` builds a C firmware for that robot with nothing parameter-specific
+//! elsewhere (the C side keeps only pure math constants: 2 pi, CORDIC tables):
+//! - the gains: K_d, the observer's L, g_y, a_z, g_u at the design pole and rate, V_max;
+//! - the unit-pole observer bases of all three choices (`WIPRIG_OBS_<CHOICE>_L1`, `_L1A`,
+//!   `_L1B`; [`ObserverBasis`](crate::controller::ObserverBasis)), from which the firmware
+//!   computes the coefficients for any pole and choice `Configure` asks for;
+//! - the firmware settings, through [`reference::firmware_spec`] so they are what the Rust
+//!   firmware runs: the wheel radius r and push height d, the complementary / encoder-rate /
+//!   axle-acceleration filter time constants, the gyro-bias sample count, the encoder signs and
+//!   the HFMC defaults (enabled, H, dead zone). [`c_header`] takes [`BuildOptions::default`]'s;
+//!   [`c_header_with`] other options.
+//!
 //! # Form
 //!
 //! Only macros (no objects), so including the header never defines storage or triggers
@@ -25,6 +40,7 @@
 //! It compiles with `gcc -std=c99 -pedantic -Wall -Wextra -Werror` (tested).
 
 use super::Design;
+use crate::reference::{self, BuildOptions};
 use core::fmt::Write;
 
 /// A Q format for one quantity and what it costs.
@@ -99,8 +115,26 @@ fn c_int(v: i32) -> String {
     format!("((int32_t){v}L)")
 }
 
-/// Renders the design as a C99 header (see the module docs).
+/// Renders the design as a C99 header (see the module docs), with the firmware settings of
+/// the Rust firmware's defaults ([`BuildOptions::default`]'s HFMC and sensing settings).
 pub fn c_header(design: &Design) -> String {
+    c_header_with(design, &BuildOptions::default())
+}
+
+/// Renders the design as a C99 header with the HFMC and sensing settings of `opts` (its
+/// `design` field is ignored: the design is `design`'s own spec).
+///
+/// The settings go through [`reference::firmware_spec`], so the header carries exactly what
+/// the Rust firmware built for `design.params` runs with: the observer bases of all three
+/// choices, r, d, the filter constants and the HFMC defaults. Should that fail (it cannot for a
+/// design that succeeded, short of a parameter set whose push is unobservable through one of the
+/// choices), the header says so with `#error` instead of compiling to a wrong controller.
+pub fn c_header_with(design: &Design, opts: &BuildOptions) -> String {
+    let opts = BuildOptions {
+        design: design.spec,
+        ..*opts
+    };
+    let fw = reference::firmware_spec(&design.params, &opts);
     let mut h = String::new();
     let s = &design.spec;
     let poles: Vec<String> = design
@@ -168,12 +202,37 @@ pub fn c_header(design: &Design) -> String {
         h,
         " * Define WIPRIG_DESIGN_FLOAT for the double values (NAME_F)."
     );
+    let _ = writeln!(
+        h,
+        " * Besides the gains, the header carries every other design-dependent constant of the"
+    );
+    let _ = writeln!(
+        h,
+        " * firmware (reference::firmware_spec): the unit-pole observer bases of all three choices,"
+    );
+    let _ = writeln!(
+        h,
+        " * r and d, the sensing filter constants and the HFMC defaults."
+    );
     let _ = writeln!(h, " */");
     let _ = writeln!(h, "#ifndef WIPRIG_DESIGN_H");
     let _ = writeln!(h, "#define WIPRIG_DESIGN_H");
     let _ = writeln!(h);
     let _ = writeln!(h, "#include <stdint.h>");
     let _ = writeln!(h);
+    let fw = match fw {
+        Ok(fw) => fw,
+        Err(e) => {
+            let why = e.to_string().replace(['"', '\\', '\n'], " ");
+            let _ = writeln!(
+                h,
+                "#error \"wiprig design: no firmware description for these parameters: {why}\""
+            );
+            let _ = writeln!(h);
+            let _ = writeln!(h, "#endif /* WIPRIG_DESIGN_H */");
+            return h;
+        }
+    };
     let _ = writeln!(
         h,
         "#define WIPRIG_DESIGN_RATE_HZ {}L",
@@ -184,18 +243,15 @@ pub fn c_header(design: &Design) -> String {
         "#define WIPRIG_DESIGN_PERIOD_US {}L",
         (s.period() * 1e6).round() as i64
     );
-    let choice_id = match s.observer_gain {
-        super::ObserverChoice::Moment => 0,
-        super::ObserverChoice::MinNorm => 1,
-        super::ObserverChoice::WheelRow => 2,
-    };
     let _ = writeln!(
         h,
-        "#define WIPRIG_DESIGN_OBSERVER_CHOICE {choice_id} /* 0 moment, 1 min-norm, 2 wheel-row: {} */",
+        "#define WIPRIG_DESIGN_OBSERVER_CHOICE {} /* 0 moment, 1 min-norm, 2 wheel-row: {} */",
+        s.observer_gain.index(),
         s.observer_gain
     );
     let _ = writeln!(h);
 
+    let mut floats = String::new();
     let obs = &design.observer.discrete;
     let arrays: [(&str, &str, [f64; 4]); 4] = [
         (
@@ -215,6 +271,9 @@ pub fn c_header(design: &Design) -> String {
             obs.g_y,
         ),
     ];
+    for (name, what, v) in &arrays {
+        emit_array(&mut h, &mut floats, name, what, v);
+    }
     let scalars: [(&str, &str, f64); 5] = [
         ("OBS_A_Z", "observer z decay per step, exp(-p T)", obs.a_z),
         (
@@ -230,46 +289,132 @@ pub fn c_header(design: &Design) -> String {
             design.params.V_max,
         ),
     ];
+    for (name, what, v) in &scalars {
+        emit_scalar(&mut h, &mut floats, name, what, *v);
+    }
 
-    let mut floats = String::new();
-    for (name, what, v) in &arrays {
-        let f = QFormat::for_values(v);
-        let q: Vec<i32> = v
-            .iter()
-            .map(|&x| QFormat::quantize(x, f.frac_bits))
-            .collect();
-        let _ = writeln!(h, "/* {what}: {} */", f.describe());
-        let _ = writeln!(h, "#define WIPRIG_{name}_QBITS {}", f.frac_bits);
-        let items: Vec<String> = q.iter().map(|&x| c_int(x)).collect();
-        let _ = writeln!(h, "#define WIPRIG_{name}_Q {{ {} }}", items.join(", "));
-        for (i, (&qi, &vi)) in q.iter().zip(v.iter()).enumerate() {
+    // The unit-pole bases, so that the firmware places any pole of any choice at any rate
+    // (ObserverBasis::coefficients): L = p L1, g_y = -(1 - a_z)(p L1 + L1 A), g_u = -(1 - a_z) L1 B.
+    let _ = writeln!(
+        h,
+        "/* ---- Unit-pole observer bases (ObserverBasis, L1 W = 1), per choice: L = p L1,"
+    );
+    let _ = writeln!(
+        h,
+        " * a_z = exp(-p T), g_y = -(1 - a_z)(p L1 + L1 A), g_u = -(1 - a_z) L1 B, for any pole p. */"
+    );
+    let _ = writeln!(h);
+    for basis in &fw.observers {
+        let tag = basis.choice.as_str().replace('-', "_").to_uppercase();
+        let c = basis.choice.as_str();
+        emit_array(
+            &mut h,
+            &mut floats,
+            &format!("OBS_{tag}_L1"),
+            &format!("{c} observer: unit-pole gain L1 (N s per state unit)"),
+            &basis.l1,
+        );
+        emit_array(
+            &mut h,
+            &mut floats,
+            &format!("OBS_{tag}_L1A"),
+            &format!("{c} observer: L1 A (N per state unit)"),
+            &basis.l1_a,
+        );
+        emit_scalar(
+            &mut h,
+            &mut floats,
+            &format!("OBS_{tag}_L1B"),
+            &format!("{c} observer: L1 B (N per V)"),
+            basis.l1_b,
+        );
+    }
+
+    let sensing = &fw.sensing;
+    let hfmc = &fw.defaults.hfmc;
+    let _ = writeln!(
+        h,
+        "/* ---- Firmware settings (reference::firmware_spec: SensingConfig, HfmcConfig, params) ---- */"
+    );
+    let _ = writeln!(h);
+    let _ = writeln!(
+        h,
+        "/* Samples averaged at start for the gyro bias (SensingConfig.bias_calibration_samples). */"
+    );
+    let _ = writeln!(
+        h,
+        "#define WIPRIG_BIAS_CALIBRATION_SAMPLES {}L",
+        sensing.bias_calibration_samples
+    );
+    let _ = writeln!(
+        h,
+        "/* Encoder signs, left and right (SensingConfig.encoder_sign): +1 or -1. */"
+    );
+    for (name, v) in [
+        ("LEFT", sensing.encoder_sign[0]),
+        ("RIGHT", sensing.encoder_sign[1]),
+    ] {
+        if v == 1.0 || v == -1.0 {
+            let _ = writeln!(h, "#define WIPRIG_ENCODER_SIGN_{name} {}", v as i32);
+        } else {
             let _ = writeln!(
                 h,
-                "#define WIPRIG_{name}_Q{i} {} /* {} */",
-                c_int(qi),
-                c_double(vi)
+                "#error \"wiprig design: encoder sign {name} is {v}, the firmware takes +1 or -1\""
             );
         }
-        let _ = writeln!(h);
-        let fl: Vec<String> = v.iter().map(|&x| c_double(x)).collect();
-        let _ = writeln!(floats, "#define WIPRIG_{name}_F {{ {} }}", fl.join(", "));
-        for (i, &vi) in v.iter().enumerate() {
-            let _ = writeln!(floats, "#define WIPRIG_{name}_F{i} ({})", c_double(vi));
-        }
     }
-    for (name, what, v) in &scalars {
-        let f = QFormat::for_values(&[*v]);
-        let _ = writeln!(h, "/* {what}: {} */", f.describe());
-        let _ = writeln!(h, "#define WIPRIG_{name}_QBITS {}", f.frac_bits);
-        let _ = writeln!(
-            h,
-            "#define WIPRIG_{name}_Q {} /* {} */",
-            c_int(QFormat::quantize(*v, f.frac_bits)),
-            c_double(*v)
-        );
-        let _ = writeln!(h);
-        let _ = writeln!(floats, "#define WIPRIG_{name}_F ({})", c_double(*v));
+    let _ = writeln!(
+        h,
+        "/* HFMC on at power-up (HfmcConfig.enabled; Configure may switch it). */"
+    );
+    let _ = writeln!(h, "#define WIPRIG_HFMC_ENABLED {}", i32::from(hfmc.enabled));
+    let _ = writeln!(h);
+    let settings: [(&str, &str, f64); 8] = [
+        (
+            "WHEEL_RADIUS",
+            "wheel radius r (m), for the accelerometer's axle-acceleration compensation",
+            sensing.wheel_radius_m,
+        ),
+        (
+            "PUSH_HEIGHT",
+            "push height d above the axle (m), where F_hat acts",
+            fw.push_height_m,
+        ),
+        (
+            "COMPLEMENTARY_TAU_S",
+            "complementary-filter time constant (s)",
+            sensing.complementary_tau_s,
+        ),
+        (
+            "RATE_FILTER_TAU_S",
+            "encoder-rate low-pass time constant (s)",
+            sensing.rate_filter_tau_s,
+        ),
+        (
+            "AXLE_ACCEL_TAU_S",
+            "axle-acceleration low-pass time constant (s)",
+            sensing.axle_accel_tau_s,
+        ),
+        (
+            "HFMC_H",
+            "HFMC default gain H (rad per N s): phi_ref = H integral(deadzone(F_hat)) dt",
+            hfmc.h,
+        ),
+        (
+            "HFMC_DEAD_ZONE_LOWER",
+            "HFMC default dead zone, lower edge (N)",
+            hfmc.dead_zone_lower_n,
+        ),
+        (
+            "HFMC_DEAD_ZONE_UPPER",
+            "HFMC default dead zone, upper edge (N)",
+            hfmc.dead_zone_upper_n,
+        ),
+    ];
+    for (name, what, v) in &settings {
+        emit_scalar(&mut h, &mut floats, name, what, *v);
     }
+
     let _ = writeln!(h, "#ifdef WIPRIG_DESIGN_FLOAT");
     h.push_str(&floats);
     let _ = writeln!(h, "#endif /* WIPRIG_DESIGN_FLOAT */");
@@ -278,14 +423,89 @@ pub fn c_header(design: &Design) -> String {
     h
 }
 
+/// `NAME_QBITS`, `NAME_Q` (a brace initializer) and `NAME_Q<i>`, with the doubles to `floats`.
+fn emit_array(h: &mut String, floats: &mut String, name: &str, what: &str, v: &[f64; 4]) {
+    let f = QFormat::for_values(v);
+    let q: Vec<i32> = v
+        .iter()
+        .map(|&x| QFormat::quantize(x, f.frac_bits))
+        .collect();
+    let _ = writeln!(h, "/* {what}: {} */", f.describe());
+    let _ = writeln!(h, "#define WIPRIG_{name}_QBITS {}", f.frac_bits);
+    let items: Vec<String> = q.iter().map(|&x| c_int(x)).collect();
+    let _ = writeln!(h, "#define WIPRIG_{name}_Q {{ {} }}", items.join(", "));
+    for (i, (&qi, &vi)) in q.iter().zip(v.iter()).enumerate() {
+        let _ = writeln!(
+            h,
+            "#define WIPRIG_{name}_Q{i} {} /* {} */",
+            c_int(qi),
+            c_double(vi)
+        );
+    }
+    let _ = writeln!(h);
+    let fl: Vec<String> = v.iter().map(|&x| c_double(x)).collect();
+    let _ = writeln!(floats, "#define WIPRIG_{name}_F {{ {} }}", fl.join(", "));
+    for (i, &vi) in v.iter().enumerate() {
+        let _ = writeln!(floats, "#define WIPRIG_{name}_F{i} ({})", c_double(vi));
+    }
+}
+
+/// `NAME_QBITS` and `NAME_Q`, with the double to `floats`.
+fn emit_scalar(h: &mut String, floats: &mut String, name: &str, what: &str, v: f64) {
+    let f = QFormat::for_values(&[v]);
+    let _ = writeln!(h, "/* {what}: {} */", f.describe());
+    let _ = writeln!(h, "#define WIPRIG_{name}_QBITS {}", f.frac_bits);
+    let _ = writeln!(
+        h,
+        "#define WIPRIG_{name}_Q {} /* {} */",
+        c_int(QFormat::quantize(v, f.frac_bits)),
+        c_double(v)
+    );
+    let _ = writeln!(h);
+    let _ = writeln!(floats, "#define WIPRIG_{name}_F ({})", c_double(v));
+}
+
 #[cfg(test)]
 mod tests {
     //! The header against the C compiler: it must compile warning-free under
     //! `-std=c99 -pedantic -Wall -Wextra -Werror`, and its fixed-point and double macros must
     //! decode to the design's values (a C program prints them back).
     use super::*;
+    use crate::controller::{HfmcConfig, SensingConfig};
     use crate::design::DesignSpec;
     use wiprig_plant_emulator::Params;
+
+    #[test]
+    fn header_carries_the_build_options_settings() {
+        let d = crate::design::design(&Params::reference(), &DesignSpec::default()).unwrap();
+        let mut opts = BuildOptions::default();
+        opts.hfmc.enabled = false;
+        opts.hfmc.h = -0.25;
+        opts.sensing.complementary_tau_s = 1.5;
+        opts.sensing.encoder_sign = [1.0, -1.0];
+        opts.sensing.bias_calibration_samples = 500;
+        let h = c_header_with(&d, &opts);
+        for line in [
+            "#define WIPRIG_HFMC_ENABLED 0",
+            "#define WIPRIG_HFMC_H_F (-2.5000000000000000e-1)",
+            "#define WIPRIG_COMPLEMENTARY_TAU_S_F (1.5000000000000000e0)",
+            "#define WIPRIG_ENCODER_SIGN_LEFT 1",
+            "#define WIPRIG_ENCODER_SIGN_RIGHT -1",
+            "#define WIPRIG_BIAS_CALIBRATION_SAMPLES 500L",
+            // From the design, not from opts.design.
+            "#define WIPRIG_DESIGN_OBSERVER_CHOICE 0",
+        ] {
+            assert!(h.contains(line), "missing {line:?}");
+        }
+        assert!(!h.contains("#error"));
+        // The defaults are the Rust firmware's own.
+        let h = c_header(&d);
+        assert!(h.contains("#define WIPRIG_HFMC_ENABLED 1"));
+        assert!(h.contains("#define WIPRIG_HFMC_H_F (-4.0000000000000002e-1)"));
+        // A sign the fixed-point firmware cannot apply is a compile error, not a wrong build.
+        opts.sensing.encoder_sign = [0.5, 1.0];
+        assert!(c_header_with(&d, &opts).contains("#error \"wiprig design: encoder sign LEFT"));
+    }
 
     #[test]
     fn q_formats_keep_one_bit_of_headroom() {
@@ -320,21 +540,62 @@ mod tests {
             "#include \"wiprig_design.h\"\nint wiprig_dummy(void) { return 0; }\n",
         )
         .unwrap();
-        let prog = r#"#include <stdio.h>
-    #include "wiprig_design.h"
-    static const int32_t kd[4] = WIPRIG_K_D_Q;
-    static const double kdf[4] = WIPRIG_K_D_F;
-    static const int32_t gy[4] = WIPRIG_OBS_G_Y_Q;
-    static const double gyf[4] = WIPRIG_OBS_G_Y_F;
-    int main(void) {
-        int i;
-        for (i = 0; i < 4; i++) printf("%.17g %.17g\n", kd[i] / (double)(1L << WIPRIG_K_D_QBITS), kdf[i]);
-        for (i = 0; i < 4; i++) printf("%.17g %.17g\n", gy[i] / (double)(1L << WIPRIG_OBS_G_Y_QBITS), gyf[i]);
-        printf("%.17g %.17g\n", WIPRIG_OBS_A_Z_Q / (double)(1L << WIPRIG_OBS_A_Z_QBITS), WIPRIG_OBS_A_Z_F);
-        printf("%.17g %.17g\n", WIPRIG_OBS_G_U_Q / (double)(1L << WIPRIG_OBS_G_U_QBITS), WIPRIG_OBS_G_U_F);
-        return 0;
-    }
-    "#;
+        // Every fixed-point entry as "decoded double qbits", in the order of `want` below.
+        let fw = reference::firmware_spec(&d.params, &BuildOptions::default()).unwrap();
+        let mut entries: Vec<(String, Vec<f64>)> = vec![
+            ("K_D".into(), d.k_d.to_vec()),
+            ("OBS_G_Y".into(), d.observer.discrete.g_y.to_vec()),
+            ("OBS_L".into(), d.observer.discrete.l.to_vec()),
+            ("OBS_A_Z".into(), vec![d.observer.discrete.a_z]),
+            ("OBS_G_U".into(), vec![d.observer.discrete.g_u]),
+        ];
+        for b in &fw.observers {
+            let tag = b.choice.as_str().replace('-', "_").to_uppercase();
+            entries.push((format!("OBS_{tag}_L1"), b.l1.to_vec()));
+            entries.push((format!("OBS_{tag}_L1A"), b.l1_a.to_vec()));
+            entries.push((format!("OBS_{tag}_L1B"), vec![b.l1_b]));
+        }
+        let hfmc = HfmcConfig::default();
+        let sensing = SensingConfig::default();
+        for (name, v) in [
+            ("WHEEL_RADIUS", d.params.r),
+            ("PUSH_HEIGHT", d.params.d),
+            ("COMPLEMENTARY_TAU_S", sensing.complementary_tau_s),
+            ("RATE_FILTER_TAU_S", sensing.rate_filter_tau_s),
+            ("AXLE_ACCEL_TAU_S", sensing.axle_accel_tau_s),
+            ("HFMC_H", hfmc.h),
+            ("HFMC_DEAD_ZONE_LOWER", hfmc.dead_zone_lower_n),
+            ("HFMC_DEAD_ZONE_UPPER", hfmc.dead_zone_upper_n),
+            ("V_MAX", d.params.V_max),
+        ] {
+            entries.push((name.into(), vec![v]));
+        }
+        let mut prog = String::from(
+            "#include <stdio.h>\n#include \"wiprig_design.h\"\n\
+             #define ROW(q, f, bits) printf(\"%.17g %.17g %d\\n\", (q) / (double)(1LL << (bits)), (f), (bits))\n\
+             int main(void) {\n    int i;\n",
+        );
+        for (name, v) in &entries {
+            if v.len() == 4 {
+                let _ = writeln!(
+                    prog,
+                    "    {{ static const int32_t q[4] = WIPRIG_{name}_Q; \
+                     static const double f[4] = WIPRIG_{name}_F; \
+                     for (i = 0; i < 4; i++) ROW(q[i], f[i], WIPRIG_{name}_QBITS); }}"
+                );
+            } else {
+                let _ = writeln!(
+                    prog,
+                    "    ROW(WIPRIG_{name}_Q, WIPRIG_{name}_F, WIPRIG_{name}_QBITS);"
+                );
+            }
+        }
+        let _ = writeln!(
+            prog,
+            "    printf(\"%ld %d %d %d\\n\", (long)WIPRIG_BIAS_CALIBRATION_SAMPLES, \
+             WIPRIG_ENCODER_SIGN_LEFT, WIPRIG_ENCODER_SIGN_RIGHT, WIPRIG_HFMC_ENABLED);\n    \
+             return 0;\n}}"
+        );
         std::fs::write(dir.join("prog.c"), prog).unwrap();
         let flags = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"];
         for (src, extra) in [
@@ -370,26 +631,39 @@ mod tests {
             .output()
             .unwrap();
         let text = String::from_utf8(run.stdout).unwrap();
-        let rows: Vec<(f64, f64)> = text
-            .lines()
-            .map(|l| {
-                let mut it = l.split_whitespace().map(|v| v.parse::<f64>().unwrap());
-                (it.next().unwrap(), it.next().unwrap())
-            })
-            .collect();
-        assert_eq!(rows.len(), 10);
-        let want: Vec<f64> = d
-            .k_d
+        let mut lines: Vec<&str> = text.lines().collect();
+        let ints = lines.pop().unwrap();
+        assert_eq!(
+            ints,
+            format!(
+                "{} {} {} {}",
+                sensing.bias_calibration_samples,
+                sensing.encoder_sign[0],
+                sensing.encoder_sign[1],
+                u8::from(hfmc.enabled)
+            )
+        );
+        let want: Vec<(&str, f64)> = entries
             .iter()
-            .chain(&d.observer.discrete.g_y)
-            .copied()
-            .chain([d.observer.discrete.a_z, d.observer.discrete.g_u])
+            .flat_map(|(name, v)| v.iter().map(move |&x| (name.as_str(), x)))
             .collect();
-        for ((fixed, float), w) in rows.iter().zip(want) {
-            assert_eq!(*float, w, "double macro must round-trip");
+        assert_eq!(lines.len(), want.len());
+        for (line, (name, w)) in lines.iter().zip(want) {
+            let t: Vec<f64> = line
+                .split_whitespace()
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect();
+            let (fixed, float, bits) = (t[0], t[1], t[2] as u32);
+            assert_eq!(float, w, "{name}: the double macro must round-trip");
+            // Within half an LSB of its format (the design's value, rounded once).
+            let lsb = 1.0 / scale(bits);
             assert!(
-                (fixed - w).abs() <= 1e-6 * w.abs().max(1e-3),
-                "fixed {fixed} vs {w}"
+                (fixed - w).abs() <= 0.5 * lsb * (1.0 + 1e-9),
+                "{name}: fixed {fixed} vs {w} (Q{bits})"
+            );
+            assert!(
+                w.abs() < 0.5 * scale(31 - bits),
+                "{name}: {w} must keep one spare integer bit in Q{bits}"
             );
         }
         let _ = std::fs::remove_dir_all(&dir);

@@ -28,7 +28,7 @@ pub use care::{
 pub use dare::{DareOptions, DareSolution, dare, dare_residual, dlqr};
 pub use discretize::{DiscreteLinearization, zoh};
 pub use evaluate::{PushResponse, SteadyState, half_sine_push_response, steady_state_under_push};
-pub use header::{QFormat, c_header};
+pub use header::{QFormat, c_header, c_header_with};
 pub use linalg::{DiscretePole, Pole};
 pub use observer::{
     ObserverBasis, ObserverChoice, ObserverCoefficients, ObserverDesign, Sensitivities,
