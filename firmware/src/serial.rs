@@ -97,3 +97,91 @@ where
         decoder: *decoder.stats(),
     })
 }
+
+/// [`run`] without an async runtime: blocking reads on a port whose reads time out after
+/// [`POLL_PERIOD`] (`serialport`'s `TTYPort`: a `poll(2)` then a `read(2)`), so a frame is
+/// answered as soon as the kernel hands it over instead of when a runtime's timer wheel and
+/// reactor next turn. What the `wiprig-firmware` binary runs; the session, the decoder and the
+/// bytes on the wire are the same as [`run`]'s. Ends when the port closes or `stop` is set
+/// (checked at least every poll period).
+pub fn run_blocking<P, G>(
+    port: &mut P,
+    session: &mut Session<G>,
+    stop: &std::sync::atomic::AtomicBool,
+) -> std::io::Result<SerialSummary>
+where
+    P: std::io::Read + std::io::Write,
+    G: GainSchedule,
+{
+    use std::io::ErrorKind;
+    use std::sync::atomic::Ordering;
+    let epoch = Instant::now();
+    let now_us = || epoch.elapsed().as_micros() as u64;
+    let mut decoder: Decoder = Decoder::new();
+    let mut rx = [0u8; 512];
+    let mut tx: Vec<u8> = Vec::with_capacity(4 * MAX_FRAME_LEN);
+    let (mut frames_in, mut frames_out) = (0u64, 0u64);
+    let mut next_poll = Instant::now() + POLL_PERIOD;
+    let mut queue = |tx: &mut Vec<u8>, frame: Frame| {
+        let mut wire = [0u8; MAX_FRAME_LEN];
+        if let Ok(n) = encode_frame(&frame, &mut wire) {
+            tx.extend_from_slice(&wire[..n]);
+            frames_out += 1;
+        }
+    };
+    let end = loop {
+        if stop.load(Ordering::Relaxed) {
+            break EndReason::Shutdown;
+        }
+        match port.read(&mut rx) {
+            Ok(0) => break EndReason::PortClosed,
+            Ok(n) => {
+                let now = now_us();
+                decoder.push(&rx[..n], |frame| {
+                    frames_in += 1;
+                    session.on_frame(&frame, now, &mut |reply| queue(&mut tx, reply));
+                });
+            }
+            Err(e) if closed(&e) => break EndReason::PortClosed,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::TimedOut | ErrorKind::Interrupted | ErrorKind::WouldBlock
+                ) => {}
+            Err(e) => return Err(e),
+        }
+        if !tx.is_empty() {
+            match port.write_all(&tx) {
+                Ok(()) => {}
+                Err(e) if closed(&e) => break EndReason::PortClosed,
+                Err(e) => return Err(e),
+            }
+            tx.clear();
+        }
+        // Housekeeping (watchdog, heartbeat) at the poll period, however busy the port is.
+        let now = Instant::now();
+        if now >= next_poll {
+            next_poll = now + POLL_PERIOD;
+            session.poll(now_us(), &mut |reply| queue(&mut tx, reply));
+            if !tx.is_empty() {
+                match port.write_all(&tx) {
+                    Ok(()) => {}
+                    Err(e) if closed(&e) => break EndReason::PortClosed,
+                    Err(e) => return Err(e),
+                }
+                tx.clear();
+            }
+        }
+    };
+    Ok(SerialSummary {
+        end,
+        frames_in,
+        frames_out,
+        decoder: *decoder.stats(),
+    })
+}
+
+/// How a port reports that its other side is gone: EIO on a PTY master closed, a broken pipe.
+fn closed(e: &std::io::Error) -> bool {
+    e.raw_os_error() == Some(EIO) || e.kind() == std::io::ErrorKind::BrokenPipe
+}

@@ -2,6 +2,7 @@
 //! runner, SQLite store and REST API. The `wiprig` binary is a thin shell over [`cli::main`].
 
 pub mod api;
+pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod rig;

@@ -6,7 +6,6 @@ use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use tokio_serial::SerialPortBuilderExt;
 use wiprig_firmware::controller::{HfmcConfig, ObserverChoice};
 use wiprig_firmware::design::DesignSpec;
 use wiprig_firmware::reference::{self, BuildOptions};
@@ -106,31 +105,46 @@ fn run(args: &Args) -> anyhow::Result<()> {
         anyhow::bail!("--complementary-tau must be > 0 s");
     }
     let mut session = reference::session(&params, &opts).context("controller design failed")?;
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("cannot start the runtime")?;
-    runtime.block_on(async {
-        let path = args.port.to_string_lossy().into_owned();
-        let mut port = tokio_serial::new(&path, args.baud)
-            .open_native_async()
-            .with_context(|| format!("cannot open serial port {path}"))?;
-        eprintln!("wiprig-firmware: listening on {path} at {} baud", args.baud);
-        let shutdown = async {
-            let _ = tokio::signal::ctrl_c().await;
-        };
-        let summary = wiprig_firmware::serial::run(&mut port, &mut session, shutdown)
-            .await
-            .with_context(|| format!("serial I/O on {path}"))?;
-        eprintln!(
-            "wiprig-firmware: {:?}; {} frames in, {} out, {} decode errors",
-            summary.end,
-            summary.frames_in,
-            summary.frames_out,
-            summary.decoder.errors()
-        );
-        Ok(())
-    })
+    let path = args.port.to_string_lossy().into_owned();
+    // Blocking reads that time out at the housekeeping period: the loop wakes when the
+    // kernel has octets, not when an async runtime's timer wheel next ticks (that cost the
+    // round trip up to a millisecond on a PTY).
+    let mut port = tokio_serial::new(&path, args.baud)
+        .timeout(std::time::Duration::from_millis(1))
+        .open_native()
+        .with_context(|| format!("cannot open serial port {path}"))?;
+    eprintln!("wiprig-firmware: listening on {path} at {} baud", args.baud);
+    // Ctrl-C ends the loop cleanly (the summary is printed), as before.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        std::thread::Builder::new()
+            .name("ctrl-c".into())
+            .spawn(move || {
+                let Ok(rt) = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                else {
+                    return;
+                };
+                rt.block_on(async {
+                    if tokio::signal::ctrl_c().await.is_ok() {
+                        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
+                });
+            })
+            .context("cannot start the signal thread")?;
+    }
+    let summary = wiprig_firmware::serial::run_blocking(&mut port, &mut session, &stop)
+        .with_context(|| format!("serial I/O on {path}"))?;
+    eprintln!(
+        "wiprig-firmware: {:?}; {} frames in, {} out, {} decode errors",
+        summary.end,
+        summary.frames_in,
+        summary.frames_out,
+        summary.decoder.errors()
+    );
+    Ok(())
 }
 
 fn main() -> ExitCode {

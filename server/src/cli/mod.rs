@@ -1,6 +1,7 @@
 //! Command-line interface. Parsing is clap's; each subcommand lives in its own module and
 //! returns `anyhow::Result` (the binary's edge), mapped here to exit codes 0/1/2.
 
+mod bench;
 mod design;
 mod model;
 mod run;
@@ -34,6 +35,8 @@ enum Command {
     Presets,
     /// Run the HTTP API server.
     Serve(serve::ServeArgs),
+    /// Measure the performance figures next to their baselines (targets reported, not enforced).
+    Bench(bench::BenchArgs),
 }
 
 /// Runs the CLI and returns the process exit code.
@@ -66,6 +69,7 @@ pub fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Serve(args) => serve::run(&args),
         Command::Design(args) => design::run(&args),
+        Command::Bench(args) => bench::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -28,12 +28,18 @@ const SEND_RING: usize = 4096;
 const DRAIN_SLICE: Duration = Duration::from_micros(50);
 
 /// Asks the OS for real-time treatment of the calling thread; records what was granted.
-fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
+pub(crate) fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
     // SAFETY: plain syscalls on the calling thread with initialized arguments.
     let sched_fifo = unsafe {
         let param = libc::sched_param { sched_priority: 50 };
         libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0
     };
+    // SAFETY: as above. Timer slack 1 ns: the short sleeps between reply drains wake when asked,
+    // not up to the default 50 us later (SCHED_FIFO threads have none anyway; this covers the
+    // case where FIFO was refused).
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);
+    }
     // SAFETY: as above; failure (no CAP_IPC_LOCK) leaves memory unlocked and is only reported.
     let memory_locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 };
     let pinned = cpu.filter(|&c| {
@@ -53,7 +59,7 @@ fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
 }
 
 /// Gives up what [`claim_realtime`] took, so the thread that ran the loop is ordinary again.
-fn release_realtime(setup: &RealtimeSetup) {
+pub(crate) fn release_realtime(setup: &RealtimeSetup) {
     // SAFETY: plain syscalls on the calling thread.
     unsafe {
         if setup.sched_fifo {

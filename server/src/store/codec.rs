@@ -1,10 +1,8 @@
 //! Lossless encodings of a chunk of f64 samples (the `encoding` column of `series_chunks`).
 
 use super::StoreError;
-use flate2::Compression;
 use flate2::read::DeflateDecoder;
-use flate2::write::DeflateEncoder;
-use std::io::{Read, Write};
+use std::io::Read;
 
 /// Raw IEEE 754 little-endian, 8 bytes per sample.
 pub const RAW: &str = "f64le";
@@ -14,39 +12,293 @@ pub const DEFLATE: &str = "f64le+deflate";
 /// writes: a smooth signal's sign, exponent and high mantissa bytes become long zero runs).
 pub const XOR_SHUFFLE_DEFLATE: &str = "f64le+xor+shuffle+deflate";
 
-/// Encodes `values` with whichever of [`DEFLATE`] and [`XOR_SHUFFLE_DEFLATE`] is smaller
-/// ([`RAW`] if neither saves anything). Measured on a 60 s paper-b run: XOR + shuffle wins on
-/// the full-precision truth channels (plant state), plain deflate on the channels the DUT
-/// reports as scaled integers (estimates, voltage), where whole 8-byte values repeat.
+/// Each value's bits XOR the previous value's, bytes transposed as in [`XOR_SHUFFLE_DEFLATE`],
+/// then runs of zero octets replaced by counts (what the store writes since migration 0002).
+/// A tenth of the CPU of deflate both ways, about the same size on the rig's channels: the
+/// octets deflate could squeeze are mostly those zero runs (the sign, exponent and high mantissa
+/// planes of smooth signals, and every plane of a value that repeats); the low mantissa planes
+/// of the truth channels are noise to any entropy coder.
+///
+/// Token stream, until the `8 n` octets of the transposed planes are produced:
+/// - `0x00..=0x7F c`: `c + 1` literal octets follow;
+/// - `0x80..=0xFE c`: `c - 0x7F` zero octets (1..=127);
+/// - `0xFF`: zero octets, their count as an unsigned LEB128 after the token.
+pub const XOR_SHUFFLE_ZRLE: &str = "f64le+xor+shuffle+zrle";
+
+/// [`XOR_SHUFFLE_ZRLE`] but each value's bits XOR its linear extrapolation from the two before
+/// (`2 x[k-1] - x[k-2]`, exact IEEE 754 arithmetic, so the decoder forms the same prediction;
+/// the previous value where that or its inputs are not finite, and for the second sample; 0 for
+/// the first). A smooth signal sampled at 1 kHz agrees with its extrapolation to ~7 digits,
+/// against ~4 with the previous value: two to three more zero planes.
+pub const XOR2_SHUFFLE_ZRLE: &str = "f64le+xor2+shuffle+zrle";
+
+/// Zero runs shorter than this stay inside a literal (a run costs a token and splits the
+/// literal: two octets).
+const MIN_ZERO_RUN: usize = 3;
+
+/// Encodes `values` as the smaller of [`XOR_SHUFFLE_ZRLE`] (best where values repeat: the
+/// scaled integers the DUT reports) and [`XOR2_SHUFFLE_ZRLE`] (best on smooth signals: the
+/// plant's state, time); [`RAW`] when neither saves anything (e.g. one sample).
 pub fn encode(values: &[f64]) -> (&'static str, Vec<u8>) {
-    let raw: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-    let xor = xor_shuffle_deflate(values);
-    let plain = deflate(&raw);
-    if xor.len() <= plain.len() && xor.len() < raw.len() {
-        (XOR_SHUFFLE_DEFLATE, xor)
-    } else if plain.len() < raw.len() {
-        (DEFLATE, plain)
+    // Zero octets are what the run-length stage removes: count them instead of packing both.
+    let prev = xor_shuffle::<false>(values);
+    let linear = xor_shuffle::<true>(values);
+    let zeros = |b: &[u8]| b.iter().filter(|&&x| x == 0).count();
+    let (encoding, shuffled) = if zeros(&linear) > zeros(&prev) {
+        (XOR2_SHUFFLE_ZRLE, linear)
     } else {
-        (RAW, raw)
+        (XOR_SHUFFLE_ZRLE, prev)
+    };
+    let packed = pack_planes(&shuffled, values.len());
+    let raw_len = values.len() * 8;
+    if packed.len() * 2 > raw_len {
+        // Little structure left for the planes: the DUT's scaled integers with noise, where
+        // whole 8-octet values recur and deflate's matches find them.
+        let raw: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let plain = deflate(&raw);
+        if plain.len() < packed.len() && plain.len() < raw_len {
+            return (DEFLATE, plain);
+        }
+    }
+    if packed.len() < raw_len {
+        (encoding, packed)
+    } else {
+        (RAW, values.iter().flat_map(|v| v.to_le_bytes()).collect())
     }
 }
 
-fn xor_shuffle_deflate(values: &[f64]) -> Vec<u8> {
+/// The prediction of the next value's bits from the last two values (see [`XOR2_SHUFFLE_ZRLE`]).
+#[inline]
+fn extrapolate(a: f64, b: f64, k: usize) -> u64 {
+    if k < 2 {
+        return if k == 0 { 0 } else { a.to_bits() };
+    }
+    let p = 2.0 * a - b;
+    if a.is_finite() && b.is_finite() && p.is_finite() {
+        p.to_bits()
+    } else {
+        a.to_bits()
+    }
+}
+
+/// XOR with the prediction (previous value, or with `LINEAR` its extrapolation), then byte
+/// planes: all octets 0, all octets 1, ...
+fn xor_shuffle<const LINEAR: bool>(values: &[f64]) -> Vec<u8> {
     let n = values.len();
     let mut shuffled = vec![0u8; n * 8];
-    let mut prev = 0u64;
+    let (p0, rest) = shuffled.split_at_mut(n);
+    let (p1, rest) = rest.split_at_mut(n);
+    let (p2, rest) = rest.split_at_mut(n);
+    let (p3, rest) = rest.split_at_mut(n);
+    let (p4, rest) = rest.split_at_mut(n);
+    let (p5, rest) = rest.split_at_mut(n);
+    let (p6, p7) = rest.split_at_mut(n);
+    let (mut prev, mut a, mut b) = (0u64, 0.0, 0.0);
     for (k, v) in values.iter().enumerate() {
         let bits = v.to_bits();
-        let x = (bits ^ prev).to_le_bytes();
+        let pred = if LINEAR { extrapolate(a, b, k) } else { prev };
+        let x = (bits ^ pred).to_le_bytes();
         prev = bits;
-        for (b, byte) in x.into_iter().enumerate() {
-            shuffled[b * n + k] = byte;
+        (b, a) = (a, *v);
+        p0[k] = x[0];
+        p1[k] = x[1];
+        p2[k] = x[2];
+        p3[k] = x[3];
+        p4[k] = x[4];
+        p5[k] = x[5];
+        p6[k] = x[6];
+        p7[k] = x[7];
+    }
+    shuffled
+}
+
+/// Octets of the zero run starting at `bytes[i]` (0 when `bytes[i] != 0`).
+#[inline]
+fn zero_run(bytes: &[u8], i: usize) -> usize {
+    let rest = &bytes[i..];
+    let mut n = 0;
+    // Eight at a time while whole words are zero.
+    while n + 8 <= rest.len()
+        && u64::from_ne_bytes(rest[n..n + 8].try_into().expect("8 octets")) == 0
+    {
+        n += 8;
+    }
+    while n < rest.len() && rest[n] == 0 {
+        n += 1;
+    }
+    n
+}
+
+/// Bits per octet of `plane`'s octet histogram (0 constant ..= 8 uniform noise).
+fn entropy_bits(plane: &[u8]) -> f64 {
+    let mut hist = [0u32; 256];
+    for &b in plane {
+        hist[usize::from(b)] += 1;
+    }
+    let n = plane.len() as f64;
+    hist.iter()
+        .filter(|&&c| c > 0)
+        .map(|&c| {
+            let p = f64::from(c) / n;
+            -p * p.log2()
+        })
+        .sum()
+}
+
+/// Planes whose zero runs leave more than this fraction are offered to deflate...
+const DEFLATE_ABOVE: f64 = 0.3;
+/// ...unless their octets are this close to noise (8 bits), where deflate cannot win.
+const NOISE_BITS: f64 = 7.95;
+
+/// The byte planes of `shuffled` (`n` octets each) one after the other, each as a mode octet
+/// (0 zero-run tokens, 1 deflate), its length (u32 LE) and its data. Zero runs for the planes
+/// that are mostly zeros; deflate only for a plane with some structure besides zeros (noise
+/// in the high mantissa planes: a few distinct octets), where its Huffman codes pay.
+fn pack_planes(shuffled: &[u8], n: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(shuffled.len() / 2 + 64);
+    for plane in shuffled.chunks(n.max(1)) {
+        let z = zrle(plane);
+        let (mode, data) =
+            if z.len() as f64 > DEFLATE_ABOVE * n as f64 && entropy_bits(plane) < NOISE_BITS {
+                let d = deflate(plane);
+                if d.len() < z.len() { (1u8, d) } else { (0, z) }
+            } else {
+                (0, z)
+            };
+        out.push(mode);
+        out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+        out.extend_from_slice(&data);
+    }
+    out
+}
+
+fn unpack_planes(data: &[u8], n: usize) -> Result<Vec<u8>, StoreError> {
+    let bad = |why: &str| StoreError::Corrupt(format!("series chunk planes: {why}"));
+    let mut out = Vec::with_capacity(n * 8);
+    let mut i = 0;
+    while out.len() < n * 8 {
+        let head = data
+            .get(i..i + 5)
+            .ok_or_else(|| bad("truncated plane header"))?;
+        let len = u32::from_le_bytes(head[1..5].try_into().expect("4 octets")) as usize;
+        let body = data
+            .get(i + 5..i + 5 + len)
+            .ok_or_else(|| bad("plane past the end"))?;
+        let plane = match head[0] {
+            0 => unzrle(body, n)?,
+            1 => inflate(body, n)?,
+            m => return Err(bad(&format!("unknown plane mode {m}"))),
+        };
+        if plane.len() != n {
+            return Err(bad("a plane decodes to the wrong length"));
+        }
+        out.extend_from_slice(&plane);
+        i += 5 + len;
+    }
+    if i != data.len() {
+        return Err(bad("octets after the last plane"));
+    }
+    Ok(out)
+}
+
+fn zrle(bytes: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(bytes.len() / 2 + 16);
+    let mut i = 0;
+    let mut lit = 0; // start of the pending literal
+    let flush = |out: &mut Vec<u8>, lit: &[u8]| {
+        for part in lit.chunks(128) {
+            out.push((part.len() - 1) as u8);
+            out.extend_from_slice(part);
+        }
+    };
+    while i < bytes.len() {
+        // Skip literal octets a word at a time while a word holds no zero octet.
+        while i + 8 <= bytes.len() {
+            let w = u64::from_le_bytes(bytes[i..i + 8].try_into().expect("8 octets"));
+            if (w.wrapping_sub(0x0101_0101_0101_0101) & !w & 0x8080_8080_8080_8080) != 0 {
+                break;
+            }
+            i += 8;
+        }
+        while i < bytes.len() && bytes[i] != 0 {
+            i += 1;
+        }
+        if i == bytes.len() {
+            break;
+        }
+        let run = zero_run(bytes, i);
+        if run < MIN_ZERO_RUN && i + run < bytes.len() {
+            i += run;
+            continue;
+        }
+        flush(&mut out, &bytes[lit..i]);
+        if run <= 127 {
+            out.push(0x7F + run as u8);
+        } else {
+            out.push(0xFF);
+            let mut v = run;
+            while v >= 0x80 {
+                out.push((v as u8) | 0x80);
+                v >>= 7;
+            }
+            out.push(v as u8);
+        }
+        i += run;
+        lit = i;
+    }
+    flush(&mut out, &bytes[lit..]);
+    out
+}
+
+fn unzrle(data: &[u8], expect: usize) -> Result<Vec<u8>, StoreError> {
+    let bad = |why: &str| StoreError::Corrupt(format!("series chunk ({XOR_SHUFFLE_ZRLE}): {why}"));
+    let mut out = Vec::with_capacity(expect);
+    let mut i = 0;
+    while i < data.len() {
+        let c = data[i];
+        i += 1;
+        match c {
+            0x00..=0x7F => {
+                let n = usize::from(c) + 1;
+                let lit = data
+                    .get(i..i + n)
+                    .ok_or_else(|| bad("literal past the end"))?;
+                out.extend_from_slice(lit);
+                i += n;
+            }
+            0x80..=0xFE => out.resize(out.len() + usize::from(c - 0x7F), 0),
+            0xFF => {
+                let (mut n, mut shift) = (0usize, 0u32);
+                loop {
+                    let b = *data.get(i).ok_or_else(|| bad("run length past the end"))?;
+                    i += 1;
+                    if shift > 42 {
+                        return Err(bad("run length too long"));
+                    }
+                    n |= usize::from(b & 0x7F) << shift;
+                    shift += 7;
+                    if b & 0x80 == 0 {
+                        break;
+                    }
+                }
+                out.resize(out.len() + n, 0);
+            }
+        }
+        if out.len() > expect {
+            return Err(bad("more octets than the samples need"));
         }
     }
-    deflate(&shuffled)
+    Ok(out)
+}
+
+#[cfg(test)]
+fn xor_shuffle_deflate(values: &[f64]) -> Vec<u8> {
+    deflate(&xor_shuffle::<false>(values))
 }
 
 fn deflate(bytes: &[u8]) -> Vec<u8> {
+    use flate2::{Compression, write::DeflateEncoder};
+    use std::io::Write;
     let mut enc = DeflateEncoder::new(Vec::with_capacity(bytes.len() / 2), Compression::fast());
     enc.write_all(bytes).expect("writing to a Vec cannot fail");
     enc.finish().expect("writing to a Vec cannot fail")
@@ -66,6 +318,7 @@ pub fn decode(encoding: &str, data: &[u8], n: usize) -> Result<Vec<f64>, StoreEr
     let bytes = match encoding {
         RAW => data.to_vec(),
         DEFLATE | XOR_SHUFFLE_DEFLATE => inflate(data, n * 8)?,
+        XOR_SHUFFLE_ZRLE | XOR2_SHUFFLE_ZRLE => unpack_planes(data, n)?,
         other => return Err(StoreError::Corrupt(format!("unknown encoding {other:?}"))),
     };
     if bytes.len() != n * 8 {
@@ -75,21 +328,36 @@ pub fn decode(encoding: &str, data: &[u8], n: usize) -> Result<Vec<f64>, StoreEr
             n * 8
         )));
     }
-    if encoding != XOR_SHUFFLE_DEFLATE {
+    if encoding == RAW || encoding == DEFLATE {
         return Ok(bytes
             .chunks_exact(8)
             .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
             .collect());
     }
-    let mut out = Vec::with_capacity(n);
-    let mut prev = 0u64;
+    let planes: [&[u8]; 8] = std::array::from_fn(|b| &bytes[b * n..(b + 1) * n]);
+    let linear = encoding == XOR2_SHUFFLE_ZRLE;
+    let mut out: Vec<f64> = Vec::with_capacity(n);
+    let (mut a, mut b) = (0.0, 0.0);
+    #[allow(clippy::needless_range_loop)] // k indexes eight planes at once
     for k in 0..n {
-        let mut x = [0u8; 8];
-        for (b, byte) in x.iter_mut().enumerate() {
-            *byte = bytes[b * n + k];
-        }
-        prev ^= u64::from_le_bytes(x);
-        out.push(f64::from_bits(prev));
+        let x = [
+            planes[0][k],
+            planes[1][k],
+            planes[2][k],
+            planes[3][k],
+            planes[4][k],
+            planes[5][k],
+            planes[6][k],
+            planes[7][k],
+        ];
+        let pred = if linear {
+            extrapolate(a, b, k)
+        } else {
+            a.to_bits()
+        };
+        let v = f64::from_bits(pred ^ u64::from_le_bytes(x));
+        out.push(v);
+        (b, a) = (a, v);
     }
     Ok(out)
 }
@@ -126,7 +394,115 @@ mod tests {
         );
 
         assert_eq!(encode(&[std::f64::consts::PI]).0, RAW);
+        assert_eq!(
+            bits(
+                &decode(
+                    XOR_SHUFFLE_ZRLE,
+                    &pack_planes(&xor_shuffle::<false>(&v), v.len()),
+                    v.len()
+                )
+                .unwrap()
+            ),
+            bits(&v)
+        );
+        assert_eq!(
+            bits(
+                &decode(
+                    XOR2_SHUFFLE_ZRLE,
+                    &pack_planes(&xor_shuffle::<true>(&v), v.len()),
+                    v.len()
+                )
+                .unwrap()
+            ),
+            bits(&v)
+        );
+        // Extremes the extrapolation overflows on, signed zeros, NaN payloads.
+        let edge = [
+            f64::MAX,
+            -f64::MAX,
+            f64::MAX,
+            0.0,
+            -0.0,
+            f64::from_bits(0x7ff8_dead_beef_0001),
+            1.0,
+            -f64::INFINITY,
+            3.0,
+            5.0,
+            7.0,
+            f64::MIN_POSITIVE / 3.0,
+        ];
+        for enc in [XOR_SHUFFLE_ZRLE, XOR2_SHUFFLE_ZRLE] {
+            let data = if enc == XOR_SHUFFLE_ZRLE {
+                pack_planes(&xor_shuffle::<false>(&edge), edge.len())
+            } else {
+                pack_planes(&xor_shuffle::<true>(&edge), edge.len())
+            };
+            assert_eq!(
+                bits(&decode(enc, &data, edge.len()).unwrap()),
+                bits(&edge),
+                "{enc}"
+            );
+        }
+        // A smooth signal picks the extrapolation and packs well below raw.
+        let smooth: Vec<f64> = (0..8192).map(|k| (f64::from(k) * 1e-3).sin()).collect();
+        let (encoding, data) = encode(&smooth);
+        assert_ne!(encoding, RAW);
+        assert_eq!(
+            bits(&decode(encoding, &data, smooth.len()).unwrap()),
+            bits(&smooth)
+        );
+        assert!(data.len() < 8192 * 8 * 7 / 10, "{}", data.len());
+        // A noisy signal: its middle planes go to deflate, and it still round-trips.
+        let mut x = 1u64;
+        let noisy: Vec<f64> = (0..8192)
+            .map(|k| {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (f64::from(k) * 1e-3).sin() + ((x >> 40) as f64) * 1e-9
+            })
+            .collect();
+        let (encoding, data) = encode(&noisy);
+        assert_eq!(
+            bits(&decode(encoding, &data, noisy.len()).unwrap()),
+            bits(&noisy)
+        );
         assert!(decode(RAW, &raw[1..], v.len()).is_err());
         assert!(decode("zstd", &raw, v.len()).is_err());
+    }
+
+    #[test]
+    fn zero_runs_of_every_length_round_trip() {
+        for run in [
+            0, 1, 2, 3, 7, 8, 9, 126, 127, 128, 129, 255, 16_383, 16_384, 100_000,
+        ] {
+            for tail in [0usize, 1, 2, 5] {
+                let mut bytes = vec![7u8, 0, 9];
+                bytes.extend(std::iter::repeat_n(0, run));
+                bytes.extend((0..tail).map(|k| k as u8 + 1));
+                bytes.extend(std::iter::repeat_n(0, tail));
+                let packed = zrle(&bytes);
+                assert_eq!(
+                    unzrle(&packed, bytes.len()).unwrap(),
+                    bytes,
+                    "run {run} tail {tail}"
+                );
+            }
+        }
+        // Literals longer than one token.
+        let noise: Vec<u8> = (0..1000u32).map(|k| (k * 37 % 251 + 1) as u8).collect();
+        assert_eq!(unzrle(&zrle(&noise), noise.len()).unwrap(), noise);
+    }
+
+    #[test]
+    fn corrupt_zrle_is_refused() {
+        let v: Vec<f64> = (0..100).map(|k| f64::from(k) * 0.5).collect();
+        let (encoding, data) = encode(&v);
+        assert_ne!(encoding, RAW);
+        assert!(decode(encoding, &data[..data.len() - 1], v.len()).is_err());
+        assert!(decode(encoding, &data, v.len() - 1).is_err());
+        assert!(decode(encoding, &[0, 3, 0, 0, 0, 0x05, 1, 2], 1).is_err());
+        assert!(decode(encoding, &[0, 3, 0, 0, 0, 0xFF, 0x80, 0x80], 1).is_err());
+        assert!(decode(encoding, &[7, 0, 0, 0, 0], 1).is_err());
     }
 }

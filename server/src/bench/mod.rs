@@ -1,0 +1,141 @@
+//! `wiprig bench`: the figures of issue 8, each measured next to its baseline in the same
+//! invocation, with its target and whether it is met. Thresholds are reported, never enforced:
+//! the command fails (exit 2) only when a measurement cannot be carried out at all.
+//!
+//! Sections (`--only NAME,...`): `lockstep` (real-time factor of the 60 s paper-b HFMC-on run),
+//! `peer` (the Python peer in `bench/peer/`, with `--with-peer`), `realtime` (1 kHz and 10 kHz
+//! on the pty link), `store` (persist and fetch one run), `api` (readers against the series
+//! endpoint while a real-time run proceeds), `sweep` (100 lockstep runs on 1 and 2 workers).
+
+mod api;
+mod http;
+mod lockstep;
+mod peer;
+mod realtime;
+mod report;
+mod store;
+mod sweep;
+
+pub use report::{Figure, Report, Target};
+
+use crate::rig::spec::CampaignSpec;
+
+/// Every section, in the order they run.
+pub const SECTIONS: [&str; 6] = ["lockstep", "peer", "realtime", "store", "api", "sweep"];
+
+/// What to measure and how long.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Shorter real-time runs and fewer repetitions (a smoke test).
+    pub quick: bool,
+    /// Run the Python peer (creating its virtualenv when missing).
+    pub with_peer: bool,
+    /// Sections to run; all when empty.
+    pub only: Vec<String>,
+    /// Progress lines on stderr.
+    pub verbose: bool,
+}
+
+impl Options {
+    fn wants(&self, section: &str) -> bool {
+        self.only.is_empty() || self.only.iter().any(|s| s == section)
+    }
+
+    fn say(&self, msg: impl AsRef<str>) {
+        if self.verbose {
+            eprintln!("bench: {}", msg.as_ref());
+        }
+    }
+}
+
+/// The campaign every section starts from: `bench/peer/paper-b-hfmc-on.json` (paper-b's
+/// HFMC-on scenario, 60 s, sensor noise off so the peer can reproduce it), embedded.
+pub fn paper_b_hfmc_on() -> CampaignSpec {
+    CampaignSpec::from_json(include_str!("../../../bench/peer/paper-b-hfmc-on.json"))
+        .expect("the embedded bench campaign is valid")
+}
+
+/// Runs the selected sections; an unknown section name is an error.
+pub fn run(opts: &Options) -> anyhow::Result<Report> {
+    for name in &opts.only {
+        if !SECTIONS.contains(&name.as_str()) {
+            anyhow::bail!(
+                "unknown bench section `{name}` (known: {})",
+                SECTIONS.join(", ")
+            );
+        }
+    }
+    let mut report = Report::new(opts.quick);
+    let mut ours = None;
+    if opts.wants("lockstep") || (opts.wants("peer") && opts.with_peer) {
+        opts.say("lockstep: paper-b HFMC-on, 60 s, in-process and wire links");
+        let l = lockstep::measure(opts)?;
+        if opts.wants("lockstep") {
+            report.extend(l.figures());
+        }
+        ours = Some(l);
+    }
+    if opts.wants("peer") {
+        if opts.with_peer {
+            opts.say("peer: the Python peer in bench/peer/");
+            let ours = ours.as_ref().expect("measured above");
+            report.extend(peer::measure(opts, ours)?);
+        } else if !opts.only.is_empty() {
+            report.note("peer: skipped (give --with-peer to set up and run the Python peer)");
+        }
+    }
+    if opts.wants("realtime") {
+        opts.say("realtime: pty link at 1 kHz and 10 kHz");
+        report.extend(realtime::measure(opts)?);
+    }
+    if opts.wants("store") {
+        opts.say("store: persist and fetch one 60 s run");
+        report.extend(store::measure(opts)?);
+    }
+    if opts.wants("api") {
+        opts.say("api: readers against the series endpoint while a 1 kHz run proceeds");
+        report.extend(api::measure(opts)?);
+    }
+    if opts.wants("sweep") {
+        opts.say("sweep: 100 lockstep runs on 1 and 2 workers");
+        report.extend(sweep::measure(opts)?);
+    }
+    Ok(report)
+}
+
+/// The median of `v` (NaN when empty).
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The `q` quantile of sorted `v` (nearest rank; NaN when empty).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+    sorted[rank - 1]
+}
+
+/// A scratch path in the temp directory, unique to this process and `tag`.
+fn scratch_path(tag: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("wiprig-bench-{}-{tag}.db", std::process::id()))
+}
+
+/// Removes a scratch SQLite file and its WAL companions.
+fn remove_db(path: &std::path::Path) {
+    for suffix in ["", "-wal", "-shm"] {
+        let mut p = path.as_os_str().to_owned();
+        p.push(suffix);
+        let _ = std::fs::remove_file(p);
+    }
+}

@@ -1,0 +1,150 @@
+//! Item 3: real-time loop quality on the `pty` link (the Rust firmware as a process on a
+//! pseudo-terminal): 1 kHz for 60 s and 10 kHz for 10 s (`--quick`: 5 s and 2 s). Period jitter
+//! p50/p99/max, overruns, round trip p50/p99. The baseline is the bare timer: the same
+//! sleep-then-spin wait to absolute deadlines with no work and no link, measured just before,
+//! which is what the OS gives any loop on this machine.
+
+use super::{Figure, Options, Target, quantile};
+use crate::rig::campaign;
+use crate::rig::link::LinkKind;
+use crate::rig::metrics::TimingMetrics;
+use crate::rig::spec::{CampaignSpec, TimingMode};
+use anyhow::Context;
+use std::time::{Duration, Instant};
+
+/// The bench campaign as a real-time pty run at `rate_hz` for `duration_s`.
+pub fn realtime_spec(rate_hz: u32, duration_s: f64) -> CampaignSpec {
+    let mut spec = super::paper_b_hfmc_on();
+    spec.link = LinkKind::Pty;
+    spec.timing.mode = TimingMode::Realtime;
+    spec.timing.rate_hz = rate_hz;
+    spec.scenarios[0].duration_s = duration_s;
+    // Timing is what is measured here; the scenario's physics criteria stay as they are.
+    spec
+}
+
+/// Jitter (us, sorted) of a loop that only waits for its deadlines: sleep to 200 us before, then
+/// spin, as the real-time loop does, on a thread with the same scheduling (SCHED_FIFO, memory
+/// locked, pinned to the last core, where permitted).
+fn bare_timer(rate_hz: u32, duration: Duration) -> Vec<f64> {
+    let cpu = std::thread::available_parallelism()
+        .ok()
+        .map(|n| n.get() - 1)
+        .filter(|&c| c > 0);
+    std::thread::spawn(move || {
+        let setup = crate::rig::realtime::claim_realtime(cpu);
+        let out = bare_timer_loop(rate_hz, duration);
+        crate::rig::realtime::release_realtime(&setup);
+        out
+    })
+    .join()
+    .expect("the bare timer thread panicked")
+}
+
+fn bare_timer_loop(rate_hz: u32, duration: Duration) -> Vec<f64> {
+    let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
+    let spin = Duration::from_micros(200);
+    let n = (duration.as_secs_f64() * f64::from(rate_hz)) as u32;
+    let epoch = Instant::now() + period;
+    let mut out = Vec::with_capacity(n as usize);
+    for k in 0..n {
+        let deadline = epoch + period * k;
+        let now = Instant::now();
+        if now + spin < deadline {
+            std::thread::sleep(deadline - spin - now);
+        }
+        while Instant::now() < deadline {
+            std::hint::spin_loop();
+        }
+        out.push(Instant::now().duration_since(deadline).as_secs_f64() * 1e6);
+    }
+    out.sort_by(f64::total_cmp);
+    out
+}
+
+/// Runs the real-time pty run; its timing figures and what scheduling it got.
+pub fn run_pty(rate_hz: u32, duration_s: f64) -> anyhow::Result<(TimingMetrics, String)> {
+    let spec = realtime_spec(rate_hz, duration_s);
+    let result = campaign::run_scenario(&spec, 0)
+        .with_context(|| format!("real-time pty run at {rate_hz} Hz"))?;
+    let setup = result.realtime.map_or("?".into(), |s| {
+        format!(
+            "SCHED_FIFO {}, memory locked {}, cpu {:?}",
+            s.sched_fifo, s.memory_locked, s.cpu
+        )
+    });
+    Ok((result.timing, setup))
+}
+
+pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
+    let plans: [(u32, f64, bool); 2] = if opts.quick {
+        [(1000, 5.0, true), (10_000, 2.0, false)]
+    } else {
+        [(1000, 60.0, true), (10_000, 10.0, false)]
+    };
+    let mut figures = Vec::new();
+    for (rate_hz, duration_s, judged) in plans {
+        let label = format!("{} kHz, {duration_s} s", rate_hz / 1000);
+        opts.say(format!("realtime: bare timer at {label}"));
+        let bare = bare_timer(rate_hz, Duration::from_secs_f64(duration_s.min(5.0)));
+        opts.say(format!("realtime: pty run at {label}"));
+        let (t, setup) = run_pty(rate_hz, duration_s)?;
+        let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
+        let tgt = |f: Figure, target: Target| if judged { f.target(target) } else { f };
+        let bare_label = "bare timer, us";
+        figures.push(
+            Figure::new(
+                3,
+                format!("jitter p50, {label}"),
+                v(t.period_jitter_p50_us),
+                "us",
+            )
+            .vs(bare_label, quantile(&bare, 0.5)),
+        );
+        figures.push(tgt(
+            Figure::new(
+                3,
+                format!("jitter p99, {label}"),
+                v(t.period_jitter_p99_us),
+                "us",
+            )
+            .vs(bare_label, quantile(&bare, 0.99)),
+            Target::AtMost(20.0),
+        ));
+        figures.push(tgt(
+            Figure::new(
+                3,
+                format!("jitter max, {label}"),
+                v(t.period_jitter_max_us),
+                "us",
+            )
+            .vs(bare_label, bare.last().copied().unwrap_or(f64::NAN)),
+            Target::AtMost(200.0),
+        ));
+        let overruns = t.overruns.map_or(f64::NAN, |o| o as f64);
+        let bare_overruns = bare
+            .iter()
+            .filter(|&&j| j >= 1e6 / f64::from(rate_hz))
+            .count();
+        figures.push(tgt(
+            Figure::new(3, format!("overruns, {label}"), overruns, "")
+                .vs("bare timer", bare_overruns as f64)
+                .note(format!(
+                    "frames lost {}, late replies {}, crc errors {}; {setup}",
+                    t.frames_lost, t.late_replies, t.crc_errors
+                )),
+            Target::AtMost(0.0),
+        ));
+        figures.push(Figure::new(
+            3,
+            format!("round trip p50, {label}"),
+            v(t.rtt_p50_us),
+            "us",
+        ));
+        figures.push(tgt(
+            Figure::new(3, format!("round trip p99, {label}"), v(t.rtt_p99_us), "us"),
+            Target::AtMost(100.0),
+        ));
+    }
+    Ok(figures)
+}
