@@ -12,6 +12,7 @@ mod model;
 pub mod openapi;
 mod presets;
 mod runs;
+pub mod series_cache;
 
 pub use error::ApiError;
 pub(crate) use model::model_json;
@@ -30,7 +31,12 @@ pub struct AppState {
     pub store: Store,
     pub runner: Runner,
     pub config: Arc<ServerConfig>,
+    /// Decimated series of finished runs (immutable, so cached as response bytes).
+    pub series_cache: Arc<series_cache::SeriesCache>,
 }
+
+/// Bytes of decimated-series responses kept (a 2000-point, 6-channel window is ~0.4 MB).
+const SERIES_CACHE_BYTES: usize = 64 << 20;
 
 impl AppState {
     /// The state of a server with `config`; its queue runs `config.workers` lockstep runs at once.
@@ -39,6 +45,7 @@ impl AppState {
             runner: Runner::new(store.clone(), config.workers),
             store,
             config: Arc::new(config),
+            series_cache: Arc::new(series_cache::SeriesCache::new(SERIES_CACHE_BYTES)),
         }
     }
 }

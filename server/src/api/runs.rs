@@ -2,9 +2,11 @@
 //! server-side decimation that keeps peaks, and the full-rate CSV.
 
 use super::openapi::ErrorBody;
+use super::series_cache::SeriesKey;
 use super::{ApiError, AppState};
 use crate::rig::series::CHANNELS;
 use crate::store::RunId;
+use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::IntoResponse;
@@ -121,7 +123,7 @@ pub(super) async fn series(
     State(state): State<AppState>,
     Path(id): Path<String>,
     query: Result<Query<SeriesQuery>, axum::extract::rejection::QueryRejection>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<impl IntoResponse, ApiError> {
     let id = run_id(&id)?;
     let Query(q) = query.map_err(|e| ApiError::bad_request("query", e.body_text()))?;
     let channels = channels_of(q.channels.as_deref())?;
@@ -145,26 +147,61 @@ pub(super) async fn series(
             format!("must be in 2..={MAX_POINTS}"),
         ));
     }
-    state
+    let run = state
         .store
         .get_run(id)
         .await?
         .ok_or_else(|| ApiError::not_found("run", id))?;
+    let compute = || decimated(&state, id, channels.clone(), q.from, q.to, max_points);
+    let body = if run.status.is_terminal() {
+        let key = SeriesKey {
+            run: id,
+            channels: channels.clone(),
+            from: q.from.map(f64::to_bits),
+            to: q.to.map(f64::to_bits),
+            max_points,
+        };
+        state.series_cache.get_or_try_insert(key, compute).await?
+    } else {
+        // Still running: the stored chunks grow, so nothing is cached.
+        compute().await?
+    };
+    Ok(([(header::CONTENT_TYPE, "application/json")], body))
+}
+
+/// Reads the window and decimates each channel, as the response's JSON bytes. The decoding and
+/// decimation are CPU work: off the async workers.
+async fn decimated(
+    state: &AppState,
+    id: RunId,
+    channels: Vec<&'static str>,
+    from: Option<f64>,
+    to: Option<f64>,
+    max_points: usize,
+) -> Result<Bytes, ApiError> {
     let mut wanted: Vec<&str> = channels.clone();
     if !wanted.contains(&"t") {
         wanted.push("t");
     }
-    let data = state.store.read_series(id, &wanted, q.from, q.to).await?;
-    let t = data.get("t").cloned().unwrap_or_default();
-    let mut out = BTreeMap::new();
-    for ch in channels.iter().filter(|c| **c != "t") {
-        let v = data.get(*ch).map(Vec::as_slice).unwrap_or(&[]);
-        let (dt, dv) = min_max(&t, v, max_points);
-        out.insert(*ch, json!({"t": dt, "v": dv}));
-    }
-    Ok(Json(
-        json!({"run": id, "samples": t.len(), "decimated": t.len() > max_points, "channels": out}),
-    ))
+    let data = state.store.read_series(id, &wanted, from, to).await?;
+    tokio::task::spawn_blocking(move || {
+        let t = data.get("t").map(Vec::as_slice).unwrap_or(&[]);
+        let mut out = BTreeMap::new();
+        for ch in channels.iter().filter(|c| **c != "t") {
+            let v = data.get(*ch).map(Vec::as_slice).unwrap_or(&[]);
+            let (dt, dv) = min_max(t, v, max_points);
+            out.insert(*ch, json!({"t": dt, "v": dv}));
+        }
+        let body = json!({"run": id, "samples": t.len(), "decimated": t.len() > max_points, "channels": out});
+        Bytes::from(body.to_string())
+    })
+    .await
+    .map_err(|e| ApiError {
+        status: axum::http::StatusCode::INTERNAL_SERVER_ERROR,
+        code: "decimation",
+        message: format!("decimation failed: {e}"),
+        field: None,
+    })
 }
 
 #[utoipa::path(get, path = "/api/runs/{id}/series.csv", tag = "runs",
