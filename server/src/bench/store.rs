@@ -113,6 +113,15 @@ async fn store_legacy(store: &Store, id: RunId, result: &RunResult) -> anyhow::R
     Ok((start.elapsed().as_secs_f64(), bytes))
 }
 
+/// Wall time (ms) of one fetch of `path` on a fresh connection.
+async fn time_once(addr: std::net::SocketAddr, path: &str) -> anyhow::Result<f64> {
+    let mut conn = super::http::Conn::open(addr).await?;
+    let start = Instant::now();
+    let r = conn.get(path).await?;
+    anyhow::ensure!(r.status == 200, "GET {path}: {}", r.status);
+    Ok(start.elapsed().as_secs_f64() * 1e3)
+}
+
 /// Median wall time (ms) of `reps` fetches of `path`.
 async fn time_fetch(addr: std::net::SocketAddr, path: &str, reps: usize) -> anyhow::Result<f64> {
     let mut conn = super::http::Conn::open(addr).await?;
@@ -151,6 +160,25 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         }
         let id = last.expect("reps > 0");
         let bytes = store.series_bytes(id).await?;
+        // What the server does: the runner stores each full chunk while the run runs, so the
+        // run's end only writes the last, partial chunk and the summary rows.
+        let mut streamed_ms = Vec::with_capacity(reps);
+        let n = result.series.len();
+        for _ in 0..reps {
+            let sid = new_run(&store, &spec).await?;
+            for index in 0..n / crate::store::CHUNK_SAMPLES {
+                let first = index * crate::store::CHUNK_SAMPLES;
+                let chunk = crate::rig::tap::SeriesChunk {
+                    index,
+                    first_sample: first,
+                    columns: result.series.copy_range(first, crate::store::CHUNK_SAMPLES),
+                };
+                store.append_chunk(sid, chunk).await?;
+            }
+            let start = Instant::now();
+            store.finish_run(sid, &result).await?;
+            streamed_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        }
         let legacy_id = new_run(&store, &spec).await?;
         store.finish_run(legacy_id, &result).await?;
         let mut legacy_ms = Vec::with_capacity(reps);
@@ -162,21 +190,41 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         }
         let server = super::api::Server::start(store.clone(), 2).await?;
         let fetch = |id: RunId| format!("/api/runs/{id}/series?{SERIES_QUERY}");
-        let fetch_ms = time_fetch(server.addr, &fetch(id), reps * 3).await?;
-        let legacy_fetch_ms = time_fetch(server.addr, &fetch(legacy_id), reps * 3).await?;
+        // Cold: each window asked for the first time (decoded and decimated); warm: the same
+        // window again (the server caches finished runs' decimated series).
+        let mut cold_ms = Vec::with_capacity(reps);
+        for k in 0..reps {
+            let window = format!("{}&from={}", fetch(id), 0.001 * k as f64);
+            cold_ms.push(time_once(server.addr, &window).await?);
+        }
+        let fetch_ms = median(cold_ms);
+        let warm_ms = time_fetch(server.addr, &fetch(id), reps * 3).await?;
+        let mut legacy_cold = Vec::with_capacity(reps);
+        for k in 0..reps {
+            let window = format!("{}&from={}", fetch(legacy_id), 0.001 * k as f64);
+            legacy_cold.push(time_once(server.addr, &window).await?);
+        }
+        let legacy_fetch_ms = median(legacy_cold);
         server.stop().await;
         store.close().await;
         anyhow::Ok((
-            median(persist_ms),
+            (median(persist_ms), median(streamed_ms)),
             bytes,
             median(legacy_ms),
             legacy_bytes,
-            fetch_ms,
+            (fetch_ms, warm_ms),
             legacy_fetch_ms,
         ))
     });
     super::remove_db(&path);
-    let (persist_ms, bytes, legacy_ms, legacy_bytes, fetch_ms, legacy_fetch_ms) = out?;
+    let (
+        (persist_ms, streamed_ms),
+        bytes,
+        legacy_ms,
+        legacy_bytes,
+        (fetch_ms, warm_ms),
+        legacy_fetch_ms,
+    ) = out?;
     let mb = |b: u64| b as f64 / 1e6;
     let samples = result.series.len();
     Ok(vec![
@@ -188,12 +236,20 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
                 mb(samples as u64 * 96),
                 std::env::temp_dir().display()
             )),
-        Figure::new(4, "fetch 2000 points x 6 channels", fetch_ms, "ms")
+        Figure::new(4, "run end as the server stores it (chunks streamed)", streamed_ms, "ms")
+            .vs_faster("whole run at once, ms", persist_ms)
+            .target(Target::AtMost(20.0))
+            .note("Store::finish_run after the run's 7 full chunks went in during the run (Store::append_chunk): the last partial chunk, metrics and verdicts"),
+        Figure::new(4, "fetch 2000 points x 6 channels, cold", fetch_ms, "ms")
             .vs_faster("old codec, ms", legacy_fetch_ms)
             .target(Target::AtMost(10.0))
             .note(format!(
                 "GET /api/runs/{{id}}/series?{SERIES_QUERY} (one keep-alive client, median)"
             )),
+        Figure::new(4, "fetch 2000 points x 6 channels, warm", warm_ms, "ms")
+            .vs_faster("cold, ms", fetch_ms)
+            .target(Target::AtMost(10.0))
+            .note("the same window again: finished runs' decimated series are cached"),
         Figure::new(4, "bytes per run", mb(bytes), "MB")
             .vs_faster("old codec, MB", mb(legacy_bytes))
             .target(Target::AtMost(3.0)),

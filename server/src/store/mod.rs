@@ -12,7 +12,7 @@ mod codec;
 use crate::rig::criteria::{Op, Verdict, Window};
 use crate::rig::lockstep::{RunEnd, RunResult};
 use crate::rig::metrics::{RunMetrics, TimingMetrics};
-use crate::rig::series::{CHANNELS, Series};
+use crate::rig::series::CHANNELS;
 use crate::rig::spec::CampaignSpec;
 use crate::rig::tap::SeriesChunk;
 use serde_json::Value;
@@ -43,7 +43,7 @@ macro_rules! sqlf {
 mod series;
 mod types;
 
-use series::encode_series;
+use series::encode_chunks;
 use types::{CampaignRaw, RunRaw, invalid};
 
 const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.status, \
@@ -354,12 +354,19 @@ impl Store {
             ));
         }
         // Encode before taking the write lock: the transaction holds it for the inserts only.
-        // Compression is CPU work (about 0.5 s for 60 s x 12 channels in release): off the
-        // async workers, on a copy of the series.
-        // Chunks stored while the run ran are not written again.
+        // Encoding is CPU work: off the async workers, on copies of the chunks it needs.
+        // Chunks stored while the run ran are not written again: only the others (normally the
+        // last, partial one) are copied out and encoded.
         let skip = self.stored_chunks(id).await?;
-        let owned = series.clone();
-        let chunks = tokio::task::spawn_blocking(move || encode_series(&owned, &skip))
+        let missing: Vec<SeriesChunk> = (0..series.len().div_ceil(CHUNK_SAMPLES))
+            .filter(|i| !skip.contains(i))
+            .map(|index| SeriesChunk {
+                index,
+                first_sample: index * CHUNK_SAMPLES,
+                columns: series.copy_range(index * CHUNK_SAMPLES, CHUNK_SAMPLES),
+            })
+            .collect();
+        let chunks = tokio::task::spawn_blocking(move || encode_chunks(&missing))
             .await
             .map_err(|e| StoreError::Corrupt(format!("series encoder panicked: {e}")))?;
 

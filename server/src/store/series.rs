@@ -144,41 +144,21 @@ impl Store {
     }
 }
 
-/// The chunks of `series` whose index is not in `skip` (those already stored during the run),
-/// channel by channel in [`CHANNELS`] order. Encoded on every core (scoped threads; the caller
-/// is already off the async workers): the chunks are independent.
-pub(super) fn encode_series(series: &Series, skip: &BTreeSet<usize>) -> Vec<EncodedChunk> {
-    let Some(t) = series.channel("t") else {
-        return Vec::new();
-    };
-    let mut jobs: Vec<(&'static str, usize, &[f64])> = Vec::new();
-    for channel in CHANNELS {
-        let col = series.channel(channel).unwrap_or(&[]);
-        for (index, values) in col.chunks(CHUNK_SAMPLES).enumerate() {
-            if !skip.contains(&index) {
-                jobs.push((channel, index, values));
-            }
-        }
-    }
-    let encode = |jobs: &[(&'static str, usize, &[f64])]| -> Vec<EncodedChunk> {
-        jobs.iter()
-            .map(|&(channel, index, values)| {
-                let first = index * CHUNK_SAMPLES;
-                encode_one(channel, index, first, values, &t[first..])
-            })
-            .collect()
-    };
+/// The given chunks, every channel, on every core (scoped threads; the caller is already off
+/// the async workers): the chunks are independent.
+pub(super) fn encode_chunks(chunks: &[SeriesChunk]) -> Vec<EncodedChunk> {
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
-        .min(jobs.len().div_ceil(4).max(1));
+        .min(chunks.len())
+        .max(1);
     if threads <= 1 {
-        return encode(&jobs);
+        return chunks.iter().flat_map(encode_chunk).collect();
     }
-    let per = jobs.len().div_ceil(threads);
+    let per = chunks.len().div_ceil(threads);
     std::thread::scope(|scope| {
-        let handles: Vec<_> = jobs
+        let handles: Vec<_> = chunks
             .chunks(per)
-            .map(|part| scope.spawn(move || encode(part)))
+            .map(|part| scope.spawn(move || part.iter().flat_map(encode_chunk).collect::<Vec<_>>()))
             .collect();
         handles
             .into_iter()
