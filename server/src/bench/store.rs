@@ -173,7 +173,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
                     first_sample: first,
                     columns: result.series.copy_range(first, crate::store::CHUNK_SAMPLES),
                 };
-                store.append_chunk(sid, chunk).await?;
+                store.append_chunk(sid, std::sync::Arc::new(chunk)).await?;
             }
             let start = Instant::now();
             store.finish_run(sid, &result).await?;

@@ -429,10 +429,7 @@ impl Recorder {
             s.phi_ref,
         ]);
         self.series.push(&row);
-        let series = &self.series;
-        self.tap.recorded(&row, |first| {
-            series.copy_range(first, super::tap::CHUNK_SAMPLES)
-        });
+        self.tap.recorded(&row, self.series.columns());
     }
 
     /// Judges the run and assembles its result.

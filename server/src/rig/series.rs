@@ -61,6 +61,11 @@ impl Series {
         self.columns.get(i).map(Vec::as_slice)
     }
 
+    /// Every channel's samples, in [`CHANNELS`] order.
+    pub fn columns(&self) -> &[Vec<f64>] {
+        &self.columns
+    }
+
     /// A copy of samples `[first, first + n)` of every channel (clipped to what exists).
     pub fn copy_range(&self, first: usize, n: usize) -> Vec<Vec<f64>> {
         self.columns

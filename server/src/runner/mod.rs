@@ -15,7 +15,7 @@ pub mod live;
 use crate::rig::campaign;
 use crate::rig::lockstep::{RigError, RunEnd, RunResult};
 use crate::rig::spec::CampaignSpec;
-use crate::rig::tap::{RunTap, SeriesChunk};
+use crate::rig::tap::{ChunkSink, RunTap, SeriesChunk};
 use crate::store::{CampaignId, CampaignStatus, RunId, Store};
 use live::LiveHub;
 use std::collections::{HashMap, HashSet};
@@ -222,10 +222,15 @@ impl Runner {
         }
         let (live_tx, batcher) = self.inner.live.open(run_id);
         let (chunk_tx, chunk_rx) = mpsc::channel::<SeriesChunk>(CHUNK_BACKLOG);
-        let writer = tokio::spawn(write_chunks(store.clone(), run_id, chunk_rx));
+        let (recycle_tx, recycle_rx) = std::sync::mpsc::channel();
+        let writer = tokio::spawn(write_chunks(store.clone(), run_id, chunk_rx, recycle_tx));
         let tap = RunTap {
             live: Some(live_tx),
-            chunks: Some(chunk_tx),
+            chunks: Some(ChunkSink {
+                tx: chunk_tx,
+                recycled: Arc::new(Mutex::new(recycle_rx)),
+                buffers: CHUNK_BACKLOG + 1,
+            }),
             stop: Some(stop),
         };
         let result =
@@ -275,14 +280,24 @@ impl Runner {
     }
 }
 
-/// Stores the chunks a run sends while it runs. A chunk that fails to store is written again
-/// with the result, so a failure here loses nothing.
-async fn write_chunks(store: Store, run_id: RunId, mut chunks: mpsc::Receiver<SeriesChunk>) {
+/// Stores the chunks a run sends while it runs and hands their buffers back to the loop (so it
+/// never allocates one). A chunk that fails to store is written again with the result, so a
+/// failure here loses nothing.
+async fn write_chunks(
+    store: Store,
+    run_id: RunId,
+    mut chunks: mpsc::Receiver<SeriesChunk>,
+    recycle: std::sync::mpsc::Sender<Vec<Vec<f64>>>,
+) {
     while let Some(chunk) = chunks.recv().await {
-        if let Err(e) = store.append_chunk(run_id, chunk).await {
+        let chunk = Arc::new(chunk);
+        if let Err(e) = store.append_chunk(run_id, chunk.clone()).await {
             eprintln!(
                 "wiprig: run {run_id}: chunk not stored during the run ({e}); it is stored with the result"
             );
+        }
+        if let Ok(chunk) = Arc::try_unwrap(chunk) {
+            let _ = recycle.send(chunk.columns);
         }
     }
 }

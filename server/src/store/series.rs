@@ -102,7 +102,12 @@ impl Store {
 
     /// Stores a chunk recorded while the run is running, so a crash or a shutdown keeps the
     /// data so far. Ignored (Ok) once the run has ended: its result already holds the chunk.
-    pub async fn append_chunk(&self, run_id: RunId, chunk: SeriesChunk) -> Result<(), StoreError> {
+    /// Shared, not taken: the caller recycles the chunk's buffers once this returns.
+    pub async fn append_chunk(
+        &self,
+        run_id: RunId,
+        chunk: std::sync::Arc<SeriesChunk>,
+    ) -> Result<(), StoreError> {
         if chunk.columns.len() != CHANNELS.len() || chunk.is_empty() {
             return Err(invalid("chunk", "a chunk holds every channel, non-empty"));
         }
