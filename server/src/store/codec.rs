@@ -1,8 +1,6 @@
 //! Lossless encodings of a chunk of f64 samples (the `encoding` column of `series_chunks`).
 
 use super::StoreError;
-use flate2::read::DeflateDecoder;
-use std::io::Read;
 
 /// Raw IEEE 754 little-endian, 8 bytes per sample.
 pub const RAW: &str = "f64le";
@@ -296,21 +294,66 @@ fn xor_shuffle_deflate(values: &[f64]) -> Vec<u8> {
     deflate(&xor_shuffle::<false>(values))
 }
 
-fn deflate(bytes: &[u8]) -> Vec<u8> {
-    use flate2::{Compression, write::DeflateEncoder};
-    use std::io::Write;
-    let mut enc = DeflateEncoder::new(Vec::with_capacity(bytes.len() / 2), Compression::fast());
-    enc.write_all(bytes).expect("writing to a Vec cannot fail");
-    enc.finish().expect("writing to a Vec cannot fail")
+thread_local! {
+    /// One compressor per encoding thread, reset between chunks: a fresh one allocates and
+    /// zeroes its ~300 KB of hash tables each time, which cost more than compressing a plane.
+    static COMPRESSOR: std::cell::RefCell<flate2::Compress> =
+        std::cell::RefCell::new(flate2::Compress::new(flate2::Compression::fast(), false));
 }
 
+fn deflate(bytes: &[u8]) -> Vec<u8> {
+    use flate2::{FlushCompress, Status};
+    COMPRESSOR.with(|c| {
+        let mut c = c.borrow_mut();
+        c.reset();
+        let mut out = Vec::with_capacity(bytes.len() / 2 + 64);
+        loop {
+            let consumed = c.total_in() as usize;
+            let status = c
+                .compress_vec(&bytes[consumed..], &mut out, FlushCompress::Finish)
+                .expect("deflating into a Vec cannot fail");
+            if status == Status::StreamEnd {
+                return out;
+            }
+            out.reserve(out.capacity().max(64));
+        }
+    })
+}
+
+thread_local! {
+    /// One decompressor per thread, reset between chunks (as for the compressor).
+    static DECOMPRESSOR: std::cell::RefCell<flate2::Decompress> =
+        std::cell::RefCell::new(flate2::Decompress::new(false));
+}
+
+/// Inflates exactly `expect` octets; more or fewer is corruption.
 fn inflate(data: &[u8], expect: usize) -> Result<Vec<u8>, StoreError> {
-    let mut out = Vec::with_capacity(expect);
-    DeflateDecoder::new(data)
-        .take(expect as u64 + 1)
-        .read_to_end(&mut out)
-        .map_err(|e| StoreError::Corrupt(format!("series chunk does not inflate: {e}")))?;
-    Ok(out)
+    use flate2::{FlushDecompress, Status};
+    let corrupt =
+        |why: String| StoreError::Corrupt(format!("series chunk does not inflate: {why}"));
+    DECOMPRESSOR.with(|d| {
+        let mut d = d.borrow_mut();
+        d.reset(false);
+        // One octet of room past `expect` tells "too long" from "exactly right".
+        let mut out = Vec::with_capacity(expect + 1);
+        loop {
+            let consumed = d.total_in() as usize;
+            let before = (d.total_in(), d.total_out());
+            let status = d
+                .decompress_vec(&data[consumed..], &mut out, FlushDecompress::Finish)
+                .map_err(|e| corrupt(e.to_string()))?;
+            if out.len() > expect {
+                return Err(corrupt(format!("more than {expect} octets")));
+            }
+            match status {
+                Status::StreamEnd => return Ok(out),
+                _ if (d.total_in(), d.total_out()) == before => {
+                    return Err(corrupt("truncated".into()));
+                }
+                _ => {}
+            }
+        }
+    })
 }
 
 /// Decodes `n` samples stored with `encoding`.
@@ -504,5 +547,48 @@ mod tests {
         assert!(decode(encoding, &[0, 3, 0, 0, 0, 0x05, 1, 2], 1).is_err());
         assert!(decode(encoding, &[0, 3, 0, 0, 0, 0xFF, 0x80, 0x80], 1).is_err());
         assert!(decode(encoding, &[7, 0, 0, 0, 0], 1).is_err());
+    }
+
+    /// Every decoder survives arbitrary bytes: an error or the right length, never a panic.
+    #[test]
+    fn arbitrary_bytes_never_panic_any_decoder() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let v: Vec<f64> = (0..512).map(|k| (f64::from(k) * 0.01).sin()).collect();
+        for encoding in [
+            RAW,
+            DEFLATE,
+            XOR_SHUFFLE_DEFLATE,
+            XOR_SHUFFLE_ZRLE,
+            XOR2_SHUFFLE_ZRLE,
+        ] {
+            for trial in 0..300 {
+                let len = (next() % 600) as usize;
+                let mut data: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+                if trial % 3 == 0 {
+                    // Mostly valid: a real encoding with a few octets flipped.
+                    let (_, good) = encode(&v);
+                    data = good;
+                    for _ in 0..3 {
+                        let i = (next() as usize) % data.len();
+                        data[i] ^= next() as u8 | 1;
+                    }
+                }
+                let n = (next() % 600) as usize;
+                if let Ok(out) = decode(encoding, &data, n) {
+                    assert_eq!(out.len(), n);
+                }
+            }
+        }
+        // A deflate stream that inflates to more than asked for is refused.
+        let long = deflate(&[7u8; 4096]);
+        assert!(inflate(&long, 100).is_err());
+        assert_eq!(inflate(&long, 4096).unwrap(), vec![7u8; 4096]);
+        assert!(inflate(&long[..long.len() / 2], 4096).is_err());
     }
 }
