@@ -2,90 +2,9 @@
 //! content type, byte for byte the file in `web-static/`, and leaves other paths (above all
 //! `/api/...`) to the API, whose 404s stay JSON.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
-use std::process::{Child, Command, Stdio};
+mod common;
 
-struct Server {
-    child: Child,
-    addr: String,
-    db: std::path::PathBuf,
-}
-
-impl Server {
-    fn start(name: &str) -> Server {
-        let db = std::env::temp_dir().join(format!("wiprig-web-{}-{name}.db", std::process::id()));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-            .args(["serve", "--bind", "127.0.0.1:0", "--db"])
-            .arg(&db)
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn wiprig serve");
-        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-        let addr = loop {
-            let line = lines.next().expect("server output").unwrap();
-            if let Some(a) = line.split("http://").nth(1) {
-                break a.split_whitespace().next().unwrap().to_string();
-            }
-        };
-        std::thread::spawn(move || for _ in lines {});
-        Server { child, addr, db }
-    }
-
-    /// (status, lower-cased headers, body) of a GET.
-    fn get(&self, path: &str) -> (u16, Vec<(String, String)>, Vec<u8>) {
-        let mut s = TcpStream::connect(&self.addr).unwrap();
-        write!(
-            s,
-            "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
-        )
-        .unwrap();
-        let mut raw = Vec::new();
-        s.read_to_end(&mut raw).unwrap();
-        let split = raw
-            .windows(4)
-            .position(|w| w == b"\r\n\r\n")
-            .expect("a header block");
-        let head = String::from_utf8_lossy(&raw[..split]).to_string();
-        let mut body = raw[split + 4..].to_vec();
-        let mut lines = head.lines();
-        let status = lines.next().unwrap()[9..12].parse().unwrap();
-        let headers: Vec<(String, String)> = lines
-            .filter_map(|l| l.split_once(':'))
-            .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
-            .collect();
-        if headers
-            .iter()
-            .any(|(k, v)| k == "transfer-encoding" && v.contains("chunked"))
-        {
-            body = dechunk(&body);
-        }
-        (status, headers, body)
-    }
-}
-
-fn dechunk(mut b: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    loop {
-        let eol = b.windows(2).position(|w| w == b"\r\n").unwrap();
-        let n = usize::from_str_radix(std::str::from_utf8(&b[..eol]).unwrap().trim(), 16).unwrap();
-        if n == 0 {
-            return out;
-        }
-        out.extend_from_slice(&b[eol + 2..eol + 2 + n]);
-        b = &b[eol + 4 + n..];
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        for ext in ["", "-wal", "-shm"] {
-            let _ = std::fs::remove_file(format!("{}{ext}", self.db.display()));
-        }
-    }
-}
+use common::{Server, temp_db};
 
 fn header<'a>(headers: &'a [(String, String)], name: &str) -> Option<&'a str> {
     headers
@@ -103,7 +22,7 @@ fn web_static(file: &str) -> Vec<u8> {
 
 #[test]
 fn the_dashboard_and_its_assets_are_served_with_their_content_types() {
-    let server = Server::start("assets");
+    let server = Server::start(&temp_db("web-assets"));
     let cases = [
         ("/", "index.html", "text/html"),
         ("/index.html", "index.html", "text/html"),
@@ -136,7 +55,7 @@ fn the_dashboard_and_its_assets_are_served_with_their_content_types() {
         ("/vendor/uPlot.min.css", "vendor/uPlot.min.css", "text/css"),
     ];
     for (path, file, ty) in cases {
-        let (status, headers, body) = server.get(path);
+        let (status, headers, body) = server.get_raw(path);
         assert_eq!(status, 200, "{path}");
         let ct = header(&headers, "content-type").unwrap_or("");
         assert!(ct.starts_with(ty), "{path}: content-type {ct}");
@@ -146,7 +65,7 @@ fn the_dashboard_and_its_assets_are_served_with_their_content_types() {
             "{path} is not web-static/{file} (rebuild)"
         );
     }
-    let (_, headers, body) = server.get("/");
+    let (_, headers, body) = server.get_raw("/");
     let csp = header(&headers, "content-security-policy").expect("the page has a CSP");
     assert!(csp.contains("default-src 'self'"), "{csp}");
     let html = String::from_utf8(body).unwrap();
@@ -194,9 +113,9 @@ fn every_file_of_the_page_is_embedded() {
     let mut files = Vec::new();
     page_files(&dir, "", &mut files);
     assert!(files.iter().any(|f| f.starts_with("views/")), "{files:?}");
-    let server = Server::start("embedded");
+    let server = Server::start(&temp_db("web-embedded"));
     for file in files {
-        let (status, headers, body) = server.get(&format!("/{file}"));
+        let (status, headers, body) = server.get_raw(&format!("/{file}"));
         assert_eq!(
             status, 200,
             "web-static/{file} is not served (add it to web.rs's ASSETS)"
@@ -218,8 +137,8 @@ fn every_file_of_the_page_is_embedded() {
 
 #[test]
 fn other_paths_are_not_shadowed_and_api_404s_stay_json() {
-    let server = Server::start("paths");
-    let (status, headers, body) = server.get("/api/runs/424242");
+    let server = Server::start(&temp_db("web-paths"));
+    let (status, headers, body) = server.get_raw("/api/runs/424242");
     assert_eq!(status, 404);
     assert!(
         header(&headers, "content-type")
@@ -228,10 +147,10 @@ fn other_paths_are_not_shadowed_and_api_404s_stay_json() {
     );
     let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(v["error"]["code"], "not_found");
-    let (status, _, _) = server.get("/api/health");
+    let (status, _, _) = server.get_raw("/api/health");
     assert_eq!(status, 200);
     for path in ["/api/no-such-route", "/no-such-page", "/vendor/nope.js"] {
-        let (status, headers, _) = server.get(path);
+        let (status, headers, _) = server.get_raw(path);
         assert_eq!(status, 404, "{path}");
         let ct = header(&headers, "content-type").unwrap_or("");
         assert!(!ct.contains("text/html"), "{path} served the page: {ct}");

@@ -37,9 +37,7 @@ pub(super) async fn live(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let id: RunId = id
-        .parse()
-        .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a run id")))?;
+    let id = super::runs::run_id(&id)?;
     let run = state
         .store
         .get_run(id)

@@ -23,7 +23,8 @@ pub fn router() -> Router<AppState> {
         .route("/runs/{id}/series.csv", get(series_csv))
 }
 
-fn run_id(id: &str) -> Result<RunId, ApiError> {
+/// The run a path names: 400 for an id that is not a number.
+pub(super) fn run_id(id: &str) -> Result<RunId, ApiError> {
     id.parse()
         .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a run id")))
 }
