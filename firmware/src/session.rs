@@ -96,16 +96,36 @@ pub struct Session<G: GainSchedule> {
 fn to_i32(v: f64) -> i32 {
     if v.is_nan() {
         0
+    } else if let Some(r) = round_small(v) {
+        r.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
     } else {
         libm::round(v).clamp(i32::MIN as f64, i32::MAX as f64) as i32
     }
+}
+
+/// `libm::round(v)` (half away from zero) as an integer for |v| < 2^52, without the libm
+/// call: the truncation is exact there, and so is the fraction `v - trunc(v)`. `None`
+/// beyond (and for NaN), where the caller rounds with libm.
+#[inline]
+fn round_small(v: f64) -> Option<i64> {
+    const LIMIT: f64 = 4_503_599_627_370_496.0; // 2^52
+    // NaN fails the comparison too.
+    if libm::fabs(v) >= LIMIT || v.is_nan() {
+        return None;
+    }
+    let t = v as i64;
+    let frac = v - t as f64;
+    Some(t + i64::from(frac >= 0.5) - i64::from(frac <= -0.5))
 }
 
 fn to_i16(v: f64) -> i16 {
     if v.is_nan() {
         0
     } else {
-        libm::round(v).clamp(i16::MIN as f64, i16::MAX as f64) as i16
+        match round_small(v) {
+            Some(r) => r.clamp(i64::from(i16::MIN), i64::from(i16::MAX)) as i16,
+            None => libm::round(v).clamp(i16::MIN as f64, i16::MAX as f64) as i16,
+        }
     }
 }
 
@@ -443,6 +463,74 @@ impl<G: GainSchedule> Session<G> {
             };
             let seq = self.last_rig_seq.unwrap_or(0);
             self.send(now_us, out, seq, Message::DutHeartbeat(hb));
+        }
+    }
+}
+
+#[cfg(test)]
+mod rounding_tests {
+    use super::{to_i16, to_i32};
+
+    fn reference_i32(v: f64) -> i32 {
+        if v.is_nan() {
+            0
+        } else {
+            libm::round(v).clamp(i32::MIN as f64, i32::MAX as f64) as i32
+        }
+    }
+
+    fn reference_i16(v: f64) -> i16 {
+        if v.is_nan() {
+            0
+        } else {
+            libm::round(v).clamp(i16::MIN as f64, i16::MAX as f64) as i16
+        }
+    }
+
+    #[test]
+    fn fast_rounding_matches_libm_round() {
+        let special = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            -4_503_599_627_370_497.0,
+            2_147_483_647.5,
+            -2_147_483_648.5,
+            32_767.5,
+            -32_768.5,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+        ];
+        for v in special {
+            assert_eq!(to_i32(v), reference_i32(v), "{v}");
+            assert_eq!(to_i16(v), reference_i16(v), "{v}");
+        }
+        let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+        for i in 0..500_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = match i % 3 {
+                0 => ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 1e5,
+                1 => ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 8.0,
+                _ => f64::from_bits(x),
+            };
+            assert_eq!(to_i32(v), reference_i32(v), "{v}");
+            assert_eq!(to_i16(v), reference_i16(v), "{v}");
+            let h = (v * 2.0).round() / 2.0;
+            assert_eq!(to_i32(h), reference_i32(h), "{h}");
         }
     }
 }

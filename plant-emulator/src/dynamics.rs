@@ -30,6 +30,59 @@ pub struct Kinematics {
     pub theta_ddot: f64,
 }
 
+/// `sin` and `cos` of one pitch angle, remembered with the angle: the end state of a step is
+/// the start of the next one and the instant the sensors read, so one evaluation serves the
+/// step's last derivative, the sensor model and the next step's first RK4 stage (see
+/// [`Plant::step_with`], [`crate::Sensors::sample_with`]). Reused only for the same angle, bit
+/// for bit, so results never depend on whether a cached value was passed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SinCos {
+    pub theta: f64,
+    pub sin: f64,
+    pub cos: f64,
+}
+
+impl SinCos {
+    /// Computes both (one `sincos` call on glibc; the same bits as `sin` and `cos`).
+    #[inline]
+    pub fn of(theta: f64) -> Self {
+        let (sin, cos) = sin_cos(theta);
+        Self { theta, sin, cos }
+    }
+
+    /// `self` if it was computed for exactly `theta` (same bits), else computed afresh.
+    #[inline]
+    pub fn for_angle(self, theta: f64) -> Self {
+        if self.theta.to_bits() == theta.to_bits() {
+            self
+        } else {
+            Self::of(theta)
+        }
+    }
+}
+
+/// `(sin x, cos x)`. On glibc one `sincos` call, which shares the argument reduction and
+/// returns exactly what `sin` and `cos` return (glibc implements all three with the same
+/// kernels); elsewhere the standard library's pair.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    unsafe extern "C" {
+        fn sincos(x: f64, s: *mut f64, c: *mut f64);
+    }
+    let (mut s, mut c) = (0.0, 0.0);
+    // SAFETY: glibc's sincos writes one f64 through each pointer, both valid locals.
+    unsafe { sincos(x, &mut s, &mut c) };
+    (s, c)
+}
+
+/// `(sin x, cos x)` (the standard library's; glibc targets use `sincos`).
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    x.sin_cos()
+}
+
 /// A horizontal disturbance acting on the body, in the paper's sign convention (positive toward -x).
 /// Several forces at different heights sum to one total force (enters the wheel equation through
 /// `r`) and one moment about the axle (enters the pitch equation through `cos(theta)`).
@@ -177,6 +230,8 @@ pub struct StepOutput {
     pub applied_voltage_v: [f64; 2],
     /// Whether either motor command was clipped at +-V_max this step.
     pub saturated: bool,
+    /// sin/cos of `kinematics.theta`, for the sensors and the next step.
+    pub trig: SinCos,
 }
 
 /// Integrator state vector: phi, phi', theta, theta', i_left, i_right.
@@ -225,6 +280,19 @@ impl Plant {
         dt: f64,
         input: &Input,
     ) -> Result<StepOutput, PlantError> {
+        self.step_with(state, dt, input, None)
+    }
+
+    /// [`step`](Self::step), reusing `start` (typically the previous step's
+    /// [`StepOutput::trig`]) for the first RK4 stage when it was computed for `state.theta`.
+    /// Same result bit for bit as `step`, one `sincos` fewer.
+    pub fn step_with(
+        &self,
+        state: &mut PlantState,
+        dt: f64,
+        input: &Input,
+        start: Option<SinCos>,
+    ) -> Result<StepOutput, PlantError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(PlantError::BadTimeStep(dt));
         }
@@ -247,11 +315,15 @@ impl Plant {
 
         // Without inductance the currents are not states: integrate 4 states, not 6 (a third
         // less work in the hot loop).
-        let (x, dx) = match self.config.armature_inductance_h {
+        let start = match start {
+            Some(sc) => sc.for_angle(state.theta),
+            None => SinCos::of(state.theta),
+        };
+        let (x, dx, trig) = match self.config.armature_inductance_h {
             None => {
                 let x0 = [state.phi, state.phi_dot, state.theta, state.theta_dot];
-                let (x, dx) = self.integrate(state, x0, dt, &drive);
-                (pad(x), pad(dx))
+                let (x, dx, trig) = self.integrate(state, x0, dt, &drive, start);
+                (pad(x), pad(dx), trig)
             }
             Some(_) => {
                 let mut x0 = [
@@ -267,7 +339,7 @@ impl Plant {
                     x0[4] = 0.0;
                     x0[5] = 0.0;
                 }
-                self.integrate(state, x0, dt, &drive)
+                self.integrate(state, x0, dt, &drive, start)
             }
         };
         if !x.iter().all(|v| v.is_finite()) {
@@ -290,12 +362,14 @@ impl Plant {
             },
             applied_voltage_v: v,
             saturated,
+            trig,
         })
     }
 
     /// `config.substeps` RK4 substeps over `dt` with ground contact; returns the final state and
-    /// its derivative (the accelerations the sensors need). `N` is 4 (quasi-static currents) or
-    /// 6 (with the two armature currents).
+    /// its derivative (the accelerations the sensors need) and the sin/cos of its pitch. `N`
+    /// is 4 (quasi-static currents) or 6 (with the two armature currents). `start` is the
+    /// sin/cos of `x[2]`.
     #[inline]
     fn integrate<const N: usize>(
         &self,
@@ -303,11 +377,16 @@ impl Plant {
         mut x: [f64; N],
         dt: f64,
         drive: &Drive,
-    ) -> ([f64; N], [f64; N]) {
+        start: SinCos,
+    ) -> ([f64; N], [f64; N], SinCos) {
         let substeps = self.config.substeps.max(1);
         let h = dt / f64::from(substeps);
+        let mut sc = start;
         for k in 0..substeps {
-            x = self.rk4(&x, h, drive, state.fallen);
+            if k > 0 {
+                sc = SinCos::of(x[2]);
+            }
+            x = self.rk4(&x, h, drive, state.fallen, &sc);
             if !state.fallen && x[2].abs() >= self.config.fall_angle_rad {
                 // Ground contact: the body comes to rest on the floor. The impact is inelastic
                 // (no bounce) and the pitch stays pinned from now on.
@@ -317,13 +396,22 @@ impl Plant {
                 state.fell_at_s = Some(state.t + h * f64::from(k + 1));
             }
         }
-        let dx = self.derivative(&x, drive, state.fallen);
-        (x, dx)
+        let end = SinCos::of(x[2]);
+        let dx = self.derivative_sc(&x, drive, state.fallen, &end);
+        (x, dx, end)
     }
 
+    /// One RK4 step from `x`; `sc` is the sin/cos of `x[2]`.
     #[inline]
-    fn rk4<const N: usize>(&self, x: &[f64; N], h: f64, drive: &Drive, fallen: bool) -> [f64; N] {
-        let k1 = self.derivative(x, drive, fallen);
+    fn rk4<const N: usize>(
+        &self,
+        x: &[f64; N],
+        h: f64,
+        drive: &Drive,
+        fallen: bool,
+        sc: &SinCos,
+    ) -> [f64; N] {
+        let k1 = self.derivative_sc(x, drive, fallen, sc);
         let k2 = self.derivative(&axpy(x, 0.5 * h, &k1), drive, fallen);
         let k3 = self.derivative(&axpy(x, 0.5 * h, &k2), drive, fallen);
         let k4 = self.derivative(&axpy(x, h, &k3), drive, fallen);
@@ -381,9 +469,21 @@ impl Plant {
     /// dx/dt of the full nonlinear model.
     #[inline]
     fn derivative<const N: usize>(&self, x: &[f64; N], drive: &Drive, fallen: bool) -> [f64; N] {
+        self.derivative_sc(x, drive, fallen, &SinCos::of(x[2]))
+    }
+
+    /// [`derivative`](Self::derivative) with the sin/cos of `x[2]` given.
+    #[inline]
+    fn derivative_sc<const N: usize>(
+        &self,
+        x: &[f64; N],
+        drive: &Drive,
+        fallen: bool,
+        sc: &SinCos,
+    ) -> [f64; N] {
         let c = &self.c;
         let (torque, di) = self.motor(x, drive);
-        let (s, co) = x[2].sin_cos();
+        let (s, co) = (sc.sin, sc.cos);
         let f = drive.push.force_n;
         let r = self.config.params.r;
         // Right-hand sides of the wheel and pitch rows.

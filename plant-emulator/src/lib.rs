@@ -19,7 +19,7 @@ pub mod sensors;
 
 pub use disturbance::{DisturbanceError, DisturbanceScript, ScriptSpec};
 pub use dynamics::{
-    Input, Kinematics, Plant, PlantConfig, PlantError, PlantState, Push, StepOutput,
+    Input, Kinematics, Plant, PlantConfig, PlantError, PlantState, Push, SinCos, StepOutput,
 };
 pub use linearize::{Linearization, Pole};
 pub use params::{ParamError, Params, UpperWeight};

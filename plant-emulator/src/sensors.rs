@@ -20,7 +20,7 @@ use std::f64::consts::TAU;
 
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::Kinematics;
+use crate::dynamics::{Kinematics, SinCos};
 use crate::rng::{NoiseRng, stream};
 
 /// A configuration value out of range. `field` is the dotted path (`gyro.bits`), so a campaign
@@ -327,7 +327,13 @@ impl AccelConfig {
 ///
 /// At rest `[-g sin th, g cos th]`; under axle acceleration the implied tilt is `~ th - a_x/g`.
 pub fn specific_force_body(k: &Kinematics, r: f64, g: f64, h: f64) -> [f64; 2] {
-    let (s, c) = k.theta.sin_cos();
+    specific_force_body_sc(k, r, g, h, &SinCos::of(k.theta))
+}
+
+/// [`specific_force_body`] with the sin/cos of `k.theta` given.
+#[inline]
+fn specific_force_body_sc(k: &Kinematics, r: f64, g: f64, h: f64, sc: &SinCos) -> [f64; 2] {
+    let (s, c) = (sc.sin, sc.cos);
     let w2 = k.theta_dot * k.theta_dot;
     let a_x = r * k.phi_ddot + h * (k.theta_ddot * c - w2 * s);
     let a_z = -h * (k.theta_ddot * s + w2 * c);
@@ -494,20 +500,44 @@ impl Sensors {
     }
 
     /// Reads every sensor at the instant described by `k`. Each call draws exactly one gaussian
-    /// per noisy channel, even with zero noise density, so switching one channel's noise on or off
-    /// never shifts another channel's series.
+    /// per noisy channel (a channel whose noise density is not zero), so switching one channel's
+    /// noise on or off never shifts another channel's series. A channel without noise draws
+    /// nothing: its configuration cannot change during a run, its stream is never read, and
+    /// zero noise adds an exact zero to a reading that is quantized anyway.
     pub fn sample(&mut self, k: &Kinematics, ctx: &SensorContext) -> RawSensors {
+        self.sample_with(k, ctx, None)
+    }
+
+    /// [`sample`](Self::sample), reusing `trig` (the plant step's [`crate::StepOutput::trig`])
+    /// when it was computed for `k.theta`. Same readings bit for bit.
+    pub fn sample_with(
+        &mut self,
+        k: &Kinematics,
+        ctx: &SensorContext,
+        trig: Option<SinCos>,
+    ) -> RawSensors {
         let [left, right] = self.encoder_counts(k, ctx.n_gear);
 
         let g = &self.config.gyro;
-        let sigma_g = white_noise_sigma(g.noise_density_rad_s_per_rthz, ctx.sample_rate_hz);
-        let rate = k.theta_dot + g.bias_rad_s + sigma_g * self.gyro_rng.gaussian();
+        let mut rate = k.theta_dot + g.bias_rad_s;
+        if g.noise_density_rad_s_per_rthz != 0.0 {
+            let sigma_g = white_noise_sigma(g.noise_density_rad_s_per_rthz, ctx.sample_rate_hz);
+            rate += sigma_g * self.gyro_rng.gaussian();
+        }
 
         let a = &self.config.accel;
-        let sigma_a = white_noise_sigma(a.noise_density_m_s2_per_rthz, ctx.sample_rate_hz);
-        let [fx, fz] = specific_force_body(k, ctx.r_m, ctx.g_m_s2, a.mount_height_m);
-        let fx = fx + a.bias_x_m_s2 + sigma_a * self.accel_x_rng.gaussian();
-        let fz = fz + a.bias_z_m_s2 + sigma_a * self.accel_z_rng.gaussian();
+        let sc = match trig {
+            Some(t) => t.for_angle(k.theta),
+            None => SinCos::of(k.theta),
+        };
+        let [fx, fz] = specific_force_body_sc(k, ctx.r_m, ctx.g_m_s2, a.mount_height_m, &sc);
+        let mut fx = fx + a.bias_x_m_s2;
+        let mut fz = fz + a.bias_z_m_s2;
+        if a.noise_density_m_s2_per_rthz != 0.0 {
+            let sigma_a = white_noise_sigma(a.noise_density_m_s2_per_rthz, ctx.sample_rate_hz);
+            fx += sigma_a * self.accel_x_rng.gaussian();
+            fz += sigma_a * self.accel_z_rng.gaussian();
+        }
 
         RawSensors {
             // Truncation to 32 bits is the documented wrap of the position counter.

@@ -16,7 +16,7 @@ pub mod sensing;
 
 pub use hfmc::{Hfmc, HfmcConfig, dead_zone};
 pub use observer::{Observer, ObserverBasis, ObserverChoice, ObserverCoefficients};
-pub use sensing::{RawSample, Sensing, SensingConfig, StateEstimate};
+pub use sensing::{RawSample, Sensing, SensingCoefficients, SensingConfig, StateEstimate};
 
 /// Everything the controller needs; built by the design tools (host) or from a generated C
 /// header's values (DSP).
@@ -57,6 +57,9 @@ pub struct ControlOutput {
 #[derive(Debug, Clone)]
 pub struct Controller {
     config: ControllerConfig,
+    /// Sample period and sensing constants of `config`, computed once.
+    dt: f64,
+    sensing_k: SensingCoefficients,
     sensing: Sensing,
     observer: Observer,
     hfmc: Hfmc,
@@ -64,7 +67,10 @@ pub struct Controller {
 
 impl Controller {
     pub fn new(config: ControllerConfig) -> Self {
+        let dt = 1.0 / config.sample_rate_hz;
         Self {
+            dt,
+            sensing_k: SensingCoefficients::new(&config.sensing, dt),
             config,
             sensing: Sensing::default(),
             observer: Observer::default(),
@@ -79,6 +85,8 @@ impl Controller {
     /// Replaces the configuration (only between runs: the filter states are reset).
     pub fn set_config(&mut self, config: ControllerConfig) {
         self.config = config;
+        self.dt = 1.0 / config.sample_rate_hz;
+        self.sensing_k = SensingCoefficients::new(&config.sensing, self.dt);
         self.reset();
     }
 
@@ -92,8 +100,8 @@ impl Controller {
     /// One sample.
     pub fn step(&mut self, raw: &RawSample) -> ControlOutput {
         let cfg = &self.config;
-        let dt = 1.0 / cfg.sample_rate_hz;
-        let est = self.sensing.update(&cfg.sensing, raw, dt);
+        let dt = self.dt;
+        let est = self.sensing.update_with(&cfg.sensing, &self.sensing_k, raw);
         let y = est.x;
         let fd_hat = self.observer.estimate(&cfg.observer, &y);
         let phi_ref = self.hfmc.update(&cfg.hfmc, fd_hat, dt);
@@ -109,7 +117,8 @@ impl Controller {
             voltage_v: voltage,
             saturated: voltage != u,
             fd_hat_n: fd_hat,
-            td_hat_nm: fd_hat * cfg.push_height_m * libm::cos(y[2]),
+            // y[2] is the sensing's theta: its cos is cached for the next sample's use.
+            td_hat_nm: fd_hat * cfg.push_height_m * self.sensing.sin_cos_theta().1,
             x_hat: y,
             phi_ref,
             calibrating: est.calibrating,

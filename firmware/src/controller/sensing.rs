@@ -84,6 +84,33 @@ pub struct Sensing {
     bias: f64,
     phi_dot: f64,
     phi_ddot: f64,
+    /// `(theta bits, sin, cos)` of the last pitch whose sin/cos was needed: the controller
+    /// asks for cos(theta[k]) for T_d_hat and the next sample's compensation needs both of
+    /// the same value, so one `sincos` serves both.
+    trig: Option<(u64, f64, f64)>,
+}
+
+/// The per-sample constants of [`Sensing::update`] for one configuration and period: the
+/// divisions are done once (the same expressions, so the same bits as computing them inline).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensingCoefficients {
+    pub dt: f64,
+    pub per_count: f64,
+    pub complementary_a: f64,
+    pub rate_filter_b: f64,
+    pub axle_accel_c: f64,
+}
+
+impl SensingCoefficients {
+    pub fn new(cfg: &SensingConfig, dt: f64) -> Self {
+        Self {
+            dt,
+            per_count: core::f64::consts::TAU / cfg.counts_per_wheel_rev,
+            complementary_a: cfg.complementary_tau_s / (cfg.complementary_tau_s + dt),
+            rate_filter_b: dt / (cfg.rate_filter_tau_s + dt),
+            axle_accel_c: dt / (cfg.axle_accel_tau_s + dt),
+        }
+    }
 }
 
 impl Sensing {
@@ -93,6 +120,32 @@ impl Sensing {
 
     /// Processes one sample taken `dt` seconds after the previous one.
     pub fn update(&mut self, cfg: &SensingConfig, raw: &RawSample, dt: f64) -> StateEstimate {
+        self.update_with(cfg, &SensingCoefficients::new(cfg, dt), raw)
+    }
+
+    /// `(sin, cos)` of the current pitch estimate, computed once per value.
+    #[inline]
+    pub fn sin_cos_theta(&mut self) -> (f64, f64) {
+        let bits = self.theta.to_bits();
+        match self.trig {
+            Some((b, s, c)) if b == bits => (s, c),
+            _ => {
+                // libm's sincos runs the same kernels as its sin and cos: the same bits.
+                let (s, c) = libm::sincos(self.theta);
+                self.trig = Some((bits, s, c));
+                (s, c)
+            }
+        }
+    }
+
+    /// [`update`](Self::update) with the constants precomputed (`k` from `cfg` and the period).
+    pub fn update_with(
+        &mut self,
+        cfg: &SensingConfig,
+        k: &SensingCoefficients,
+        raw: &RawSample,
+    ) -> StateEstimate {
+        let dt = k.dt;
         let gyro = f64::from(raw.gyro) * cfg.gyro_rad_s_per_lsb;
         let calibrating = self.bias_n < cfg.bias_calibration_samples;
         if calibrating {
@@ -108,13 +161,13 @@ impl Sensing {
         // The axle's horizontal acceleration r phi'' (world x) seen in body axes; what is left
         // is gravity and the body's own rotation about the axle.
         let a_axle = cfg.wheel_radius_m * self.phi_ddot;
-        let (s_th, c_th) = (libm::sin(self.theta), libm::cos(self.theta));
+        let (s_th, c_th) = self.sin_cos_theta();
         let (fx, fz) = (fx - a_axle * c_th, fz - a_axle * s_th);
         // At rest the accelerometer reads f = (-g sin theta, g cos theta) in body axes.
         let theta_acc = libm::atan2(-fx, fz);
 
         let raw_counts = [raw.encoder_left, raw.encoder_right];
-        let per_count = core::f64::consts::TAU / cfg.counts_per_wheel_rev;
+        let per_count = k.per_count;
         if !self.started {
             self.started = true;
             // The counter's value is meaningful (zero where the robot was switched on), so
@@ -123,7 +176,7 @@ impl Sensing {
             self.counts = [i64::from(raw_counts[0]), i64::from(raw_counts[1])];
             self.theta = theta_acc;
         } else {
-            let a = cfg.complementary_tau_s / (cfg.complementary_tau_s + dt);
+            let a = k.complementary_a;
             self.theta = a * (self.theta + theta_dot * dt) + (1.0 - a) * theta_acc;
         }
         let mut delta = [0.0; 2];
@@ -140,13 +193,13 @@ impl Sensing {
         };
         let rel = mean_count(self.counts) * per_count;
         let rel_rate_raw = 0.5 * (delta[0] + delta[1]) * per_count / dt;
-        let b = dt / (cfg.rate_filter_tau_s + dt);
+        let b = k.rate_filter_b;
         self.rel_rate += b * (rel_rate_raw - self.rel_rate);
 
         // Wheel acceleration for the next sample's accelerometer compensation.
         let phi_dot = self.rel_rate + theta_dot;
         if self.bias_n > 1 {
-            let c = dt / (cfg.axle_accel_tau_s + dt);
+            let c = k.axle_accel_c;
             self.phi_ddot += c * ((phi_dot - self.phi_dot) / dt - self.phi_ddot);
         }
         self.phi_dot = phi_dot;
@@ -164,5 +217,27 @@ impl Sensing {
     /// The gyro bias estimate (rad/s), zero until calibration completes.
     pub fn gyro_bias(&self) -> f64 {
         self.bias
+    }
+}
+
+#[cfg(test)]
+mod trig_tests {
+    /// The cache relies on libm's sincos giving exactly its sin and cos.
+    #[test]
+    fn libm_sincos_is_sin_and_cos() {
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        for i in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = if i % 2 == 0 {
+                ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 8.0
+            } else {
+                f64::from_bits(x)
+            };
+            let (s, c) = libm::sincos(v);
+            assert_eq!(s.to_bits(), libm::sin(v).to_bits(), "{v}");
+            assert_eq!(c.to_bits(), libm::cos(v).to_bits(), "{v}");
+        }
     }
 }

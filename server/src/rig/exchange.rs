@@ -5,7 +5,7 @@ use super::criteria::{self, Verdict};
 use super::faults::FaultInjector;
 use super::link::{Link, LinkError};
 use super::metrics::{
-    MetricsAccumulator, MetricsConfig, RunMetrics, Sample, StepWindow, TimingMetrics, torque_nm,
+    MetricsAccumulator, MetricsConfig, RunMetrics, Sample, StepWindow, TimingMetrics, torque_nm_cos,
 };
 use super::series::{Row, Series};
 use super::spec::{CampaignSpec, ScenarioSpec};
@@ -13,7 +13,7 @@ use super::tap::{RunTap, TapState};
 use serde::Serialize;
 use std::time::Duration;
 use wiprig_plant_emulator::{
-    DisturbanceScript, Input, Kinematics, Plant, PlantState, Push, SensorContext, Sensors,
+    DisturbanceScript, Input, Kinematics, Plant, PlantState, Push, SensorContext, Sensors, SinCos,
 };
 use wiprig_protocol::{
     ActuatorFrame, Command, Frame, Hello, HelloStatus, Message, PROTOCOL_VERSION, SensorFrame,
@@ -206,6 +206,9 @@ pub(super) struct Bench<'a> {
     pub(super) steps: usize,
     pub(super) state: PlantState,
     pub(super) kin: Kinematics,
+    /// sin/cos of `kin.theta` (= `state.theta`) from the last plant step: the sensors, the
+    /// next step's first RK4 stage and the recorded true torque share it.
+    pub(super) trig: Option<SinCos>,
     pub(super) faults: FaultInjector,
 }
 
@@ -258,6 +261,7 @@ impl<'a> Bench<'a> {
                 theta_dot,
                 ..Kinematics::default()
             },
+            trig: None,
             faults: FaultInjector::new(&scenario.faults, spec.seed),
         })
     }
@@ -289,7 +293,8 @@ impl<'a> Bench<'a> {
 
     /// The sensor frame for the current plant state at run time `t`, sensor faults applied.
     pub(super) fn sensor_frame(&mut self, t: f64, rig_time_us: u64) -> SensorFrame {
-        let raw = self.sensors.sample(&self.kin, &self.ctx);
+        let trig = self.start_trig();
+        let raw = self.sensors.sample_with(&self.kin, &self.ctx, Some(trig));
         let mut frame = SensorFrame {
             encoder_left: raw.enc_left,
             encoder_right: raw.enc_right,
@@ -300,6 +305,17 @@ impl<'a> Bench<'a> {
         };
         self.faults.sensors(t, &mut frame);
         frame
+    }
+
+    /// sin/cos of the current pitch (`kin.theta`), computed at most once per step.
+    fn start_trig(&mut self) -> SinCos {
+        let theta = self.kin.theta;
+        let trig = match self.trig {
+            Some(t) => t.for_angle(theta),
+            None => SinCos::of(theta),
+        };
+        self.trig = Some(trig);
+        trig
     }
 
     /// Link faults for run time `t`: sets the line noise and says whether to drop this frame.
@@ -329,6 +345,7 @@ impl<'a> Bench<'a> {
         let volts = [held.motor_left_mv, held.motor_right_mv]
             .map(|mv| self.faults.actuator(t, f64::from(mv) / 1e3));
         let (kin, theta_now) = (self.kin, self.state.theta);
+        let start = self.start_trig().for_angle(theta_now);
         // Without power the bridge is off: no torque and no back-EMF braking.
         let powered = !self.faults.power_lost(t);
         let input = Input {
@@ -336,7 +353,9 @@ impl<'a> Bench<'a> {
             push,
             amplifier_enabled: powered,
         };
-        let step = self.plant.step(&mut self.state, self.dt, &input)?;
+        let step = self
+            .plant
+            .step_with(&mut self.state, self.dt, &input, Some(start))?;
         let theta_hat = f64::from(held.theta_hat_urad) / 1e6;
         let fd_hat = f64::from(held.fd_hat_mn) / 1e3;
         let applied = if powered {
@@ -358,8 +377,9 @@ impl<'a> Bench<'a> {
             saturated: step.saturated || held.status.contains(StatusFlags::SATURATED),
             fell: self.state.fallen,
         };
-        rec.record(&sample, self.params.d);
+        rec.record(&sample, self.params.d, start.cos);
         self.kin = step.kinematics;
+        self.trig = Some(step.trig);
         Ok(())
     }
 }
@@ -409,10 +429,15 @@ impl Recorder {
         self.tap.stop_requested()
     }
 
-    fn record(&mut self, s: &Sample, d: f64) {
-        self.whole.push(s);
+    /// `cos_theta` is `cos(s.theta)`.
+    fn record(&mut self, s: &Sample, d: f64, cos_theta: f64) {
+        // The true and estimated torques once, for the series and every accumulator (whose
+        // push height is `d`, see `new`).
+        let td_true = torque_nm_cos(s.fd_true, d, cos_theta);
+        let td_hat = torque_nm_cos(s.fd_hat, d, s.theta_hat.cos());
+        self.whole.push_with_torques(s, td_true, td_hat);
         for (_, acc) in &mut self.windowed {
-            acc.push(s);
+            acc.push_with_torques(s, td_true, td_hat);
         }
         let row = Row([
             s.t,
@@ -423,8 +448,8 @@ impl Recorder {
             s.theta_hat,
             s.fd_true,
             s.fd_hat,
-            torque_nm(s.fd_true, d, s.theta),
-            torque_nm(s.fd_hat, d, s.theta_hat),
+            td_true,
+            td_hat,
             s.voltage,
             s.phi_ref,
         ]);

@@ -138,9 +138,11 @@ fn await_reply(
     faults: &mut Vec<(f64, String)>,
     t: f64,
 ) -> Result<Option<ActuatorFrame>, LinkError> {
-    let deadline = std::time::Instant::now() + timeout;
+    // One clock read per reply (the simulated links answer at once): the first wait is the
+    // whole timeout, later ones what is left of it.
+    let start = std::time::Instant::now();
+    let mut left = timeout;
     loop {
-        let left = deadline.saturating_duration_since(std::time::Instant::now());
         let Some(frame) = link.recv(left)? else {
             return Ok(None);
         };
@@ -155,5 +157,6 @@ fn await_reply(
         if left.is_zero() {
             return Ok(None);
         }
+        left = timeout.saturating_sub(start.elapsed());
     }
 }

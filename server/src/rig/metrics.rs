@@ -167,7 +167,13 @@ pub struct Sample {
 /// Disturbance torque about the axle, paper eq. 9: T_d = F_d d cos(theta). The one formula for
 /// metrics and for the `td_true` / `td_hat` series channels, so they cannot disagree.
 pub fn torque_nm(force_n: f64, push_height_m: f64, theta_rad: f64) -> f64 {
-    force_n * push_height_m * theta_rad.cos()
+    torque_nm_cos(force_n, push_height_m, theta_rad.cos())
+}
+
+/// [`torque_nm`] with `cos(theta)` already known (the same bits).
+#[inline]
+pub fn torque_nm_cos(force_n: f64, push_height_m: f64, cos_theta: f64) -> f64 {
+    force_n * push_height_m * cos_theta
 }
 
 /// Welford's running mean and (population) variance.
@@ -444,6 +450,28 @@ impl MetricsAccumulator {
 
     /// Takes one control sample. No allocation.
     pub fn push(&mut self, s: &Sample) {
+        let d = self.config.push_height_m;
+        self.push_inner(s, || {
+            (
+                torque_nm(s.fd_true, d, s.theta),
+                torque_nm(s.fd_hat, d, s.theta_hat),
+            )
+        });
+    }
+
+    /// [`push`](Self::push) with the sample's `(td_true, td_hat)` already computed by the
+    /// caller with [`torque_nm`] at this accumulator's `push_height_m` (the recorder computes
+    /// them once per sample for the series and every accumulator).
+    pub fn push_with_torques(&mut self, s: &Sample, td_true: f64, td_hat: f64) {
+        debug_assert!({
+            let want = torque_nm(s.fd_true, self.config.push_height_m, s.theta);
+            want.to_bits() == td_true.to_bits() || (want.is_nan() && td_true.is_nan())
+        });
+        self.push_inner(s, || (td_true, td_hat));
+    }
+
+    #[inline]
+    fn push_inner(&mut self, s: &Sample, torques: impl FnOnce() -> (f64, f64)) {
         if self.window.is_some_and(|w| !w.contains(s.t)) {
             return;
         }
@@ -472,9 +500,7 @@ impl MetricsAccumulator {
         let err = s.fd_hat - s.fd_true;
         self.fd_err.add(err);
         self.fd_err_max_abs = self.fd_err_max_abs.max(err.abs());
-        let d = self.config.push_height_m;
-        let td_true = torque_nm(s.fd_true, d, s.theta);
-        let td_hat = torque_nm(s.fd_hat, d, s.theta_hat);
+        let (td_true, td_hat) = torques();
         self.td_err.add(td_hat - td_true);
         self.final_phi = s.phi;
         self.max_abs_phi = self.max_abs_phi.max(s.phi.abs());
