@@ -1,11 +1,9 @@
 //! The firmware on a serial port: bytes in, frames through the session, bytes out. Used by the
-//! `wiprig-firmware` binary on a real UART or a pseudo-terminal, and by tests on
-//! `SerialStream::pair()`; generic over the byte stream so any duplex transport works.
+//! `wiprig-firmware` binary on a real UART or a pseudo-terminal, and by tests on a PTY pair;
+//! generic over the byte stream so any duplex transport works.
 
 use crate::session::{GainSchedule, Session};
-use std::future::Future;
 use std::time::{Duration, Instant};
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use wiprig_protocol::{Decoder, DecoderStats, Frame, MAX_FRAME_LEN, encode_frame};
 
 /// Why the loop ended.
@@ -13,7 +11,7 @@ use wiprig_protocol::{Decoder, DecoderStats, Frame, MAX_FRAME_LEN, encode_frame}
 pub enum EndReason {
     /// The peer closed the port (EOF, or EIO on a PTY whose other side is gone).
     PortClosed,
-    /// The shutdown future completed (e.g. Ctrl-C).
+    /// The stop flag was raised (e.g. Ctrl-C).
     Shutdown,
 }
 
@@ -32,79 +30,12 @@ const POLL_PERIOD: Duration = Duration::from_millis(1);
 /// `EIO` on Linux: how a PTY reports that its other side was closed.
 const EIO: i32 = 5;
 
-/// Runs `session` on `port` until the port closes or `shutdown` completes.
-pub async fn run<P, G>(
-    port: &mut P,
-    session: &mut Session<G>,
-    shutdown: impl Future<Output = ()>,
-) -> std::io::Result<SerialSummary>
-where
-    P: AsyncRead + AsyncWrite + Unpin,
-    G: GainSchedule,
-{
-    let epoch = Instant::now();
-    let now_us = || epoch.elapsed().as_micros() as u64;
-    let mut decoder: Decoder = Decoder::new();
-    let mut rx = [0u8; 512];
-    // Replies of one read are written together: one syscall per burst, not per frame.
-    let mut tx: Vec<u8> = Vec::with_capacity(4 * MAX_FRAME_LEN);
-    let mut frames_in = 0u64;
-    let mut frames_out = 0u64;
-    let mut poll = tokio::time::interval(POLL_PERIOD);
-    poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    tokio::pin!(shutdown);
-
-    let mut queue = |tx: &mut Vec<u8>, frame: Frame| {
-        let mut wire = [0u8; MAX_FRAME_LEN];
-        // Every message the session builds fits MAX_FRAME_LEN by construction.
-        if let Ok(n) = encode_frame(&frame, &mut wire) {
-            tx.extend_from_slice(&wire[..n]);
-            frames_out += 1;
-        }
-    };
-    let end = loop {
-        tokio::select! {
-            biased;
-            _ = &mut shutdown => break EndReason::Shutdown,
-            read = port.read(&mut rx) => match read {
-                Ok(0) => break EndReason::PortClosed,
-                Ok(n) => {
-                    let now = now_us();
-                    decoder.push(&rx[..n], |frame| {
-                        frames_in += 1;
-                        session.on_frame(&frame, now, &mut |reply| queue(&mut tx, reply));
-                    });
-                }
-                Err(e) if e.raw_os_error() == Some(EIO) => break EndReason::PortClosed,
-                Err(e) if matches!(e.kind(), std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock) => {}
-                Err(e) => return Err(e),
-            },
-            _ = poll.tick() => session.poll(now_us(), &mut |reply| queue(&mut tx, reply)),
-        }
-        if !tx.is_empty() {
-            match port.write_all(&tx).await {
-                Ok(()) => {}
-                Err(e) if e.raw_os_error() == Some(EIO) => break EndReason::PortClosed,
-                Err(e) => return Err(e),
-            }
-            tx.clear();
-        }
-    };
-    Ok(SerialSummary {
-        end,
-        frames_in,
-        frames_out,
-        decoder: *decoder.stats(),
-    })
-}
-
-/// [`run`] without an async runtime: blocking reads on a port whose reads time out after
-/// [`POLL_PERIOD`] (`serialport`'s `TTYPort`: a `poll(2)` then a `read(2)`), so a frame is
-/// answered as soon as the kernel hands it over instead of when a runtime's timer wheel and
-/// reactor next turn. What the `wiprig-firmware` binary runs; the session, the decoder and the
-/// bytes on the wire are the same as [`run`]'s. Ends when the port closes or `stop` is set
-/// (checked at least every poll period).
-pub fn run_blocking<P, G>(
+/// Runs `session` on `port` until the port closes or `stop` is set (checked at least every
+/// poll period). Blocking reads on a port whose reads time out after [`POLL_PERIOD`]
+/// (`serialport`'s `TTYPort`: a `poll(2)` then a `read(2)`), so a frame is answered as soon as
+/// the kernel hands it over, not when an async runtime's timer wheel and reactor next turn (on a
+/// PTY that cost the round trip up to a millisecond).
+pub fn run<P, G>(
     port: &mut P,
     session: &mut Session<G>,
     stop: &std::sync::atomic::AtomicBool,

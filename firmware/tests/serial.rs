@@ -89,19 +89,28 @@ async fn exercise(port: &mut SerialStream) -> Vec<u32> {
 
 #[tokio::test]
 async fn serial_loop_answers_over_a_pty_pair_and_ends_when_the_port_closes() {
-    let (mut rig, mut dut) = SerialStream::pair().expect("pty pair");
+    let (mut rig, dut) = SerialStream::pair().expect("pty pair");
+    // The DUT side opened as the binary opens its port: blocking reads with a 1 ms timeout.
+    let path = dut.name().expect("the PTY's device path");
+    let mut port = tokio_serial::new(&path, 460_800)
+        .timeout(Duration::from_millis(1))
+        .open_native()
+        .expect("open the DUT side");
+    drop(dut);
     let mut session = reference::session(&Params::reference(), &BuildOptions::default()).unwrap();
-    let firmware =
-        tokio::spawn(
-            async move { serial::run(&mut dut, &mut session, std::future::pending()).await },
-        );
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let firmware = std::thread::spawn(move || serial::run(&mut port, &mut session, &stop));
     assert_eq!(exercise(&mut rig).await, vec![3, 4, 5, 6, 7]);
     drop(rig);
-    let summary = tokio::time::timeout(Duration::from_secs(5), firmware)
-        .await
-        .unwrap()
-        .unwrap()
-        .unwrap();
+    let summary = tokio::time::timeout(
+        Duration::from_secs(5),
+        tokio::task::spawn_blocking(move || firmware.join()),
+    )
+    .await
+    .expect("the loop ends within 5 s of the port closing")
+    .unwrap()
+    .unwrap()
+    .unwrap();
     assert_eq!(summary.end, EndReason::PortClosed);
     assert_eq!(summary.frames_in, 7);
     assert!(summary.frames_out >= 6);

@@ -135,7 +135,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             })
             .context("cannot start the signal thread")?;
     }
-    let summary = wiprig_firmware::serial::run_blocking(&mut port, &mut session, &stop)
+    let summary = wiprig_firmware::serial::run(&mut port, &mut session, &stop)
         .with_context(|| format!("serial I/O on {path}"))?;
     eprintln!(
         "wiprig-firmware: {:?}; {} frames in, {} out, {} decode errors",
