@@ -377,28 +377,24 @@ pub fn decode(encoding: &str, data: &[u8], n: usize) -> Result<Vec<f64>, StoreEr
             .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
             .collect());
     }
-    let planes: [&[u8]; 8] = std::array::from_fn(|b| &bytes[b * n..(b + 1) * n]);
+    // Un-transpose plane by plane (simple loops the compiler vectorizes), then undo the
+    // prediction in one sequential pass.
+    let mut residual = vec![0u64; n];
+    for (plane, shift) in bytes.chunks_exact(n.max(1)).zip((0..64).step_by(8)) {
+        for (r, &octet) in residual.iter_mut().zip(plane) {
+            *r |= u64::from(octet) << shift;
+        }
+    }
     let linear = encoding == XOR2_SHUFFLE_ZRLE;
     let mut out: Vec<f64> = Vec::with_capacity(n);
     let (mut a, mut b) = (0.0, 0.0);
-    #[allow(clippy::needless_range_loop)] // k indexes eight planes at once
-    for k in 0..n {
-        let x = [
-            planes[0][k],
-            planes[1][k],
-            planes[2][k],
-            planes[3][k],
-            planes[4][k],
-            planes[5][k],
-            planes[6][k],
-            planes[7][k],
-        ];
+    for (k, r) in residual.into_iter().enumerate() {
         let pred = if linear {
             extrapolate(a, b, k)
         } else {
             a.to_bits()
         };
-        let v = f64::from_bits(pred ^ u64::from_le_bytes(x));
+        let v = f64::from_bits(pred ^ r);
         out.push(v);
         (b, a) = (a, v);
     }

@@ -54,18 +54,21 @@ impl Store {
              WHERE run_id = ?1 AND t_last >= ?2 AND t_first < ?3 AND channel IN ({placeholders}) \
              ORDER BY channel, chunk_index"
         );
-        let mut q =
-            sqlx::query_as::<_, (String, i64, i64, String, Vec<u8>)>(sqlx::AssertSqlSafe(sql))
-                .bind(run_id)
-                .bind(lo)
-                .bind(hi);
+        let mut q = sqlx::query_as::<_, ChunkRow>(sqlx::AssertSqlSafe(sql))
+            .bind(run_id)
+            .bind(lo)
+            .bind(hi);
         for c in &fetch {
             q = q.bind(*c);
         }
         let rows = q.fetch_all(&self.pool).await?;
+        // Decoding is CPU work (tens of ms for a whole run): off the async workers, on every
+        // core.
+        let rows = tokio::task::spawn_blocking(move || decode_rows(rows))
+            .await
+            .map_err(|e| StoreError::Corrupt(format!("series decoder panicked: {e}")))??;
         let mut decoded: BTreeMap<String, Vec<(i64, Vec<f64>)>> = BTreeMap::new();
-        for (channel, index, n, encoding, data) in rows {
-            let values = codec::decode(&encoding, &data, n as usize)?;
+        for (channel, index, values) in rows {
             decoded.entry(channel).or_default().push((index, values));
         }
         // Per chunk, the sample range inside the window (from `t`).
@@ -147,6 +150,40 @@ impl Store {
                 .await?;
         Ok(n.unwrap_or(0) as u64)
     }
+}
+
+/// A stored chunk row: channel, chunk index, samples, encoding, data.
+type ChunkRow = (String, i64, i64, String, Vec<u8>);
+
+/// Decodes chunk rows on every core, keeping their order.
+fn decode_rows(rows: Vec<ChunkRow>) -> Result<Vec<(String, i64, Vec<f64>)>, StoreError> {
+    let decode = |part: &[ChunkRow]| -> Result<Vec<(String, i64, Vec<f64>)>, StoreError> {
+        part.iter()
+            .map(|(channel, index, n, encoding, data)| {
+                let values = codec::decode(encoding, data, *n as usize)?;
+                Ok((channel.clone(), *index, values))
+            })
+            .collect()
+    };
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(rows.len())
+        .max(1);
+    if threads <= 1 {
+        return decode(&rows);
+    }
+    let per = rows.len().div_ceil(threads);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = rows
+            .chunks(per)
+            .map(|part| scope.spawn(move || decode(part)))
+            .collect();
+        let mut out = Vec::with_capacity(rows.len());
+        for h in handles {
+            out.extend(h.join().expect("a series decoder thread panicked")?);
+        }
+        Ok(out)
+    })
 }
 
 /// The given chunks, every channel, on every core (scoped threads; the caller is already off
