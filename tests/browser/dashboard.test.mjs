@@ -277,9 +277,16 @@ test("campaign list: status, progress, pass/fail counts, firmware, date", async 
   assert.deepEqual(progress, [2, 2]);
   await shot("campaigns");
 
-  // The campaign's own page: its runs with verdicts and headline metrics.
+  // The campaign's own page: its runs with verdicts and headline metrics, from the campaign's
+  // one record (no request per run).
+  const pageRequests = [];
+  const onPageRequest = (r) => pageRequests.push(new URL(r.url()).pathname);
+  page.on("request", onPageRequest);
   await open(`#/campaign/${ids.paperB}`);
+  page.off("request", onPageRequest);
+  assert.deepEqual(pageRequests.filter((p) => /^\/api\/runs\/\d+/.test(p)), [], "the campaign page fetched runs one by one");
   const runs = await page.$$eval("#runs tbody tr", (trs) => trs.map((tr) => [...tr.querySelectorAll("td")].map((td) => td.textContent.trim())));
+  assert.match(runs.find((r) => r[1] === "hfmc-on")[8], /wiprig-rs \d/);
   assert.equal(runs.length, 2);
   assert.ok(runs.every((r) => r[4] === "pass"));
   assert.match(runs.find((r) => r[1] === "hfmc-on")[5], /14\.\d°/);

@@ -1,7 +1,7 @@
 // #/campaign/ID: a campaign's header (progress, verdict counts, firmware, spec) and its runs with
 // their sweep point, verdict and headline metrics; polled while the campaign is not over.
 
-import { api, h, num, date, elapsed, badge, verdictBadge, TERMINAL_CAMPAIGN, TERMINAL_RUN } from "../util.js";
+import { api, h, num, date, elapsed, badge, verdictBadge, TERMINAL_CAMPAIGN } from "../util.js";
 import { section, metaList, messageBox, firmwareText, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
 
 export async function campaignView(root, [id], ctx) {
@@ -30,19 +30,9 @@ export async function campaignView(root, [id], ctx) {
       ),
     ),
   );
-  const details = new Map();
   let lastKey = "";
   async function refresh() {
     const { campaign: c, runs } = await api(`/api/campaigns/${id}`, { signal: ctx.signal });
-    // Run details (metrics, firmware) for the first 200 runs; finished ones are fetched once.
-    await Promise.all(
-      runs.slice(0, 200).map(async (r) => {
-        const d = details.get(r.id);
-        if (d && TERMINAL_RUN.has(d.run.status)) return;
-        if (!TERMINAL_RUN.has(r.status) && d) return;
-        details.set(r.id, await api(`/api/runs/${r.id}`, { signal: ctx.signal }));
-      }),
-    );
     const key = JSON.stringify([c, runs]);
     if (key !== lastKey) {
       lastKey = key;
@@ -74,14 +64,13 @@ export async function campaignView(root, [id], ctx) {
     }
     tbody.replaceChildren(
       ...runs.map((r) => {
-        const d = details.get(r.id);
-        const m = (d && d.run.metrics) || {};
-        const sweep = d && Array.isArray(d.run.sweep_values) && d.run.sweep_values.length
-          ? d.run.sweep_values.map(([k, v]) => `${k}=${num(v)}`).join(", ")
+        const m = r.summary || {};
+        const sweep = Array.isArray(r.sweep_values) && r.sweep_values.length
+          ? r.sweep_values.map(([k, v]) => `${k}=${num(v)}`).join(", ")
           : "—";
         const links = [h("a", { href: `#/run/${r.id}` }, "details")];
         if (r.status === "running") links.push(" · ", h("a", { href: `#/live/${r.id}` }, "live"));
-        if (d && d.run.run_spec && d.run.run_spec.timing && d.run.run_spec.timing.mode === "realtime") {
+        if (r.mode === "realtime") {
           links.push(" · ", h("a", { href: `#/timing/${r.id}` }, "timing"));
         }
         return h(
@@ -92,10 +81,10 @@ export async function campaignView(root, [id], ctx) {
           h("td", {}, sweep),
           h("td", {}, badge(r.status)),
           h("td", {}, verdictBadge(r.passed, r.status)),
-          h("td", { class: "num" }, m.max_tilt_deg !== undefined ? `${num(m.max_tilt_deg, 3)}°` : "—"),
-          h("td", { class: "num" }, m.final_phi_rad !== undefined ? `${num(m.final_phi_rad, 3)} rad` : "—"),
-          h("td", { class: "num" }, m.fd_error_rms_n !== undefined ? `${num(m.fd_error_rms_n, 3)} N` : "—"),
-          h("td", {}, firmwareText(d && d.run.firmware)),
+          h("td", { class: "num" }, m.max_tilt_deg != null ? `${num(m.max_tilt_deg, 3)}°` : "—"),
+          h("td", { class: "num" }, m.final_phi_rad != null ? `${num(m.final_phi_rad, 3)} rad` : "—"),
+          h("td", { class: "num" }, m.fd_error_rms_n != null ? `${num(m.fd_error_rms_n, 3)} N` : "—"),
+          h("td", {}, firmwareText(r.firmware)),
           h("td", {}, links),
         );
       }),

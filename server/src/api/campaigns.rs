@@ -321,9 +321,29 @@ pub(super) async fn get_one(
     let campaign = campaign_by_id(&state, &id).await?;
     let id = campaign.id;
     let runs = state.store.list_runs(id).await?;
+    // Each run with what a campaign's table shows (so a page needs no request per run); the
+    // whole record is at its location.
     let runs: Vec<Value> = runs
         .iter()
-        .map(|r| json!({"id": r.id, "label": r.label, "status": r.status, "passed": r.passed, "location": format!("/api/runs/{}", r.id)}))
+        .map(|r| {
+            let metric = |name: &str| r.metrics.as_ref().and_then(|m| m.get(name)).cloned();
+            json!({
+                "id": r.id,
+                "label": r.label,
+                "status": r.status,
+                "passed": r.passed,
+                "sweep_values": r.sweep_values,
+                "mode": r.run_spec.pointer("/timing/mode"),
+                "firmware": r.firmware,
+                "error": r.error,
+                "summary": {
+                    "max_tilt_deg": metric("max_tilt_deg"),
+                    "final_phi_rad": metric("final_phi_rad"),
+                    "fd_error_rms_n": metric("fd_error_rms_n"),
+                },
+                "location": format!("/api/runs/{}", r.id),
+            })
+        })
         .collect();
     Ok(Json(json!({"campaign": campaign, "runs": runs})))
 }
