@@ -26,6 +26,8 @@ const SPIN_WINDOW: Duration = Duration::from_micros(200);
 const SEND_RING: usize = 4096;
 /// Sleep slice between reply drains while waiting for a deadline.
 const DRAIN_SLICE: Duration = Duration::from_micros(50);
+/// How long after sending a sensor frame the loop polls for its reply without sleeping.
+const REPLY_SPIN: Duration = Duration::from_micros(150);
 
 /// Asks the OS for real-time treatment of the calling thread; records what was granted.
 pub(crate) fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
@@ -133,6 +135,8 @@ struct Replies {
     sent_at: Vec<(u32, Instant)>,
     latest_sent: Option<u32>,
     held_seq: Option<u32>,
+    /// The newest sequence number a reply was matched to (its round trip recorded).
+    answered_seq: Option<u32>,
     answered: u64,
     rtt: LatencyHistogram,
 }
@@ -144,6 +148,7 @@ impl Replies {
             sent_at: vec![never; SEND_RING],
             latest_sent: None,
             held_seq: None,
+            answered_seq: None,
             answered: 0,
             rtt: LatencyHistogram::new(),
         }
@@ -168,6 +173,7 @@ impl Replies {
             // Matched once: a second reply to the same frame is a duplicate.
             self.sent_at[seq as usize % SEND_RING].0 = u32::MAX;
             self.answered += 1;
+            self.answered_seq = Some(seq);
         }
         if self.latest_sent.is_some_and(|l| seq < l) {
             timing.late_replies += 1;
@@ -284,6 +290,31 @@ fn run_loop(
             Ok(seq) => {
                 replies.sent(seq, Instant::now());
                 sent += 1;
+                // A healthy DUT answers within tens of microseconds: poll for it without
+                // sleeping for a short while, so its arrival is timed to the microsecond (the
+                // sleep slices below would round it up to ~50-100 us) and the command is held
+                // as early as possible. Bounded well inside the period.
+                let until = (Instant::now() + REPLY_SPIN).min(deadline + period - SPIN_WINDOW);
+                while replies.answered_seq != Some(seq) && Instant::now() < until {
+                    if let Err(e) = drain(
+                        tx.link,
+                        &mut replies,
+                        &mut timing,
+                        &mut faults,
+                        t,
+                        &mut held,
+                    ) {
+                        end = RunEnd::LinkLost {
+                            at_s: t,
+                            message: e.to_string(),
+                        };
+                        break;
+                    }
+                    std::hint::spin_loop();
+                }
+                if matches!(end, RunEnd::LinkLost { .. }) {
+                    break;
+                }
             }
             Err(e) => {
                 end = RunEnd::LinkLost {
