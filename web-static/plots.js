@@ -50,6 +50,22 @@ function axis(label, extra) {
   };
 }
 
+/** The element a plot draws into, named (`data-plot`) for the tests and the styles. */
+function plotElement(container, name) {
+  const el = document.createElement("div");
+  el.className = "plot";
+  el.dataset.plot = name;
+  container.append(el);
+  return el;
+}
+
+/** Undoes what mounting a plot did: its resize observer, its test registration, the plot. */
+function teardown(name, u, ro) {
+  ro.disconnect();
+  unregister(name, u);
+  u.destroy();
+}
+
 /**
  * A time plot of some channels, a series per channel, plus horizontal limit lines.
  *
@@ -60,10 +76,7 @@ function axis(label, extra) {
  */
 export function timePlot(container, opts) {
   const height = opts.height || 260;
-  const el = document.createElement("div");
-  el.className = "plot";
-  el.dataset.plot = opts.name;
-  container.append(el);
+  const el = plotElement(container, opts.name);
   const limits = opts.limits || [];
   const series = [
     { label: "t [s]", value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
@@ -151,11 +164,7 @@ export function timePlot(container, opts) {
     setRows(t, columns) {
       u.setData(withLimits([t, ...opts.series.map((s) => columns[s.channel] || [])]));
     },
-    destroy() {
-      ro.disconnect();
-      unregister(opts.name, u);
-      u.destroy();
-    },
+    destroy: () => teardown(opts.name, u, ro),
   };
 }
 
@@ -168,10 +177,7 @@ export function timePlot(container, opts) {
  */
 export function barPlot(container, opts) {
   const height = opts.height || 280;
-  const el = document.createElement("div");
-  el.className = "plot";
-  el.dataset.plot = opts.name;
-  container.append(el);
+  const el = plotElement(container, opts.name);
   const k = opts.groups.length;
   const spacing = 0.8 / k;
   const xs = [];
@@ -225,11 +231,7 @@ export function barPlot(container, opts) {
   return {
     u,
     el,
-    destroy() {
-      ro.disconnect();
-      unregister(opts.name, u);
-      u.destroy();
-    },
+    destroy: () => teardown(opts.name, u, ro),
   };
 }
 
@@ -271,10 +273,7 @@ function drawMarkers(u, markers) {
  */
 export function histogramPlot(container, opts) {
   const height = opts.height || 280;
-  const el = document.createElement("div");
-  el.className = "plot";
-  el.dataset.plot = opts.name;
-  container.append(el);
+  const el = plotElement(container, opts.name);
   const markers = opts.markers || [];
   if (markers.length) el.dataset.markers = JSON.stringify(markers);
   const xs = opts.labels.map((_, i) => i);
@@ -319,10 +318,6 @@ export function histogramPlot(container, opts) {
   return {
     u,
     el,
-    destroy() {
-      ro.disconnect();
-      unregister(opts.name, u);
-      u.destroy();
-    },
+    destroy: () => teardown(opts.name, u, ro),
   };
 }
