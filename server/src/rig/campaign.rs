@@ -78,7 +78,7 @@ pub fn run_scenario_tapped(
     let mut link = open_link(&spec.link, spec.firmware_of(index))?;
     match spec.timing.mode {
         TimingMode::Lockstep => lockstep::run_tapped(spec, index, link.as_mut(), tap),
-        TimingMode::Realtime => super::realtime::run_tapped(spec, index, link.as_mut(), tap),
+        TimingMode::Realtime => super::realtime::run(spec, index, link.as_mut(), tap),
     }
 }
 

@@ -471,6 +471,14 @@ impl Recorder {
             faults,
             realtime,
         } = outcome;
+        if self.tap.live_dropped > 0 || self.tap.chunks_deferred > 0 {
+            // Nothing waited for a slow receiver; say what it cost (the stored series is whole
+            // either way: a deferred chunk is written with the result).
+            eprintln!(
+                "wiprig: run of {}: {} live row(s) dropped, {} chunk(s) stored with the result instead of during the run",
+                bench.scenario.name, self.tap.live_dropped, self.tap.chunks_deferred
+            );
+        }
         let metrics = self.whole.finish();
         let windows: Vec<_> = self
             .windowed

@@ -93,13 +93,9 @@ fn wait_until<E>(deadline: Instant, mut between: impl FnMut() -> Result<(), E>) 
     Ok(())
 }
 
-/// Runs scenario `index` in real time on a dedicated thread.
-pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<RunResult, RigError> {
-    run_tapped(spec, index, link, RunTap::default())
-}
-
-/// [`run`], showing its progress through `tap` and ending early when the tap asks.
-pub fn run_tapped(
+/// Runs scenario `index` in real time on a dedicated thread, showing its progress through `tap`
+/// and ending early when the tap asks.
+pub fn run(
     spec: &CampaignSpec,
     index: usize,
     link: &mut dyn Link,

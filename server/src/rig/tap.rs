@@ -75,7 +75,8 @@ pub(super) struct TapState {
     spare: Vec<Vec<Vec<f64>>>,
     live_every: usize,
     samples: usize,
-    /// Live rows and chunks the receivers were too slow for (reported, never waited for).
+    /// Live rows and chunks the receivers were too slow for (logged when the run ends; the
+    /// loop never waits for them).
     pub(super) live_dropped: u64,
     pub(super) chunks_deferred: u64,
 }
