@@ -152,7 +152,7 @@ impl<const N: usize> Decoder<N> {
         self.stats.bytes += bytes.len() as u64;
         // Copy whole runs between delimiters instead of looping per octet: the
         // common case is one or more complete frames per call.
-        while let Some(pos) = bytes.iter().position(|&b| b == 0) {
+        while let Some(pos) = find_delimiter(bytes) {
             self.append(&bytes[..pos]);
             if let Some(result) = self.end_chunk() {
                 on_result(result);
@@ -214,6 +214,29 @@ impl<const N: usize> Decoder<N> {
     }
 }
 
+/// Index of the first 0x00 in `bytes`. Eight octets per step (the exact zero-octet mask of a
+/// word, as in the COBS encoder): a frame is ~30 octets, and the iterator's per-octet compare
+/// and bounds bookkeeping were a fifth of the wire link's codec cost.
+#[inline]
+fn find_delimiter(bytes: &[u8]) -> Option<usize> {
+    const LOW7: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+    let mut words = bytes.chunks_exact(8);
+    let mut base = 0usize;
+    for w in &mut words {
+        let x = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+        let zeros = !(((x & LOW7).wrapping_add(LOW7)) | x | LOW7);
+        if zeros != 0 {
+            return Some(base + (zeros.trailing_zeros() / 8) as usize);
+        }
+        base += 8;
+    }
+    words
+        .remainder()
+        .iter()
+        .position(|&b| b == 0)
+        .map(|i| base + i)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -226,6 +249,31 @@ mod tests {
         });
         let n = encode(&msg, seq, &mut out).unwrap();
         (out, n)
+    }
+
+    #[test]
+    fn find_delimiter_matches_position() {
+        // Every length 0..=40, the zero at every place (and none), with 0x80 octets around it
+        // (the mask's carry case) and plain ones.
+        for len in 0..=40usize {
+            for fill in [0x01u8, 0x80, 0xFF] {
+                for at in 0..=len {
+                    let mut v = [fill; 40];
+                    if at < len {
+                        v[at] = 0;
+                        if at + 1 < len {
+                            v[at + 1] = 0; // a second zero must not win
+                        }
+                    }
+                    let bytes = &v[..len];
+                    assert_eq!(
+                        find_delimiter(bytes),
+                        bytes.iter().position(|&b| b == 0),
+                        "len {len} fill {fill:#x} at {at}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

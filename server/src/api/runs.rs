@@ -86,34 +86,67 @@ fn channels_of(list: Option<&str>) -> Result<Vec<&'static str>, ApiError> {
 }
 
 /// Min/max decimation: each bucket of samples contributes its minimum and its maximum, in time
-/// order, so a spike survives any zoom level (an average or a stride would drop it).
-fn min_max(t: &[f64], v: &[f64], max_points: usize) -> (Vec<f64>, Vec<f64>) {
-    if v.len() <= max_points {
-        return (t.to_vec(), v.to_vec());
+/// order, so a spike survives any zoom level (an average or a stride would drop it). One pass
+/// over the chunks' pieces as they were decoded (no whole-run column is built). Within a bucket
+/// the first of equal extremes is kept, and NaN is never picked over a number.
+fn min_max(t: &[Vec<f64>], v: &[Vec<f64>], max_points: usize) -> (Vec<f64>, Vec<f64>) {
+    let n: usize = v.iter().map(Vec::len).sum();
+    if n <= max_points {
+        return (t.concat(), v.concat());
     }
     let buckets = (max_points / 2).max(1);
-    let size = v.len().div_ceil(buckets);
+    let size = n.div_ceil(buckets);
     let (mut ot, mut ov) = (
         Vec::with_capacity(2 * buckets),
         Vec::with_capacity(2 * buckets),
     );
-    for start in (0..v.len()).step_by(size) {
-        let end = (start + size).min(v.len());
-        let (mut lo, mut hi) = (start, start);
-        for i in start..end {
-            if v[i] < v[lo] {
-                lo = i;
+    let mut emit = |lo: (usize, f64, f64), hi: (usize, f64, f64)| {
+        for (_, t, v) in if lo.0 <= hi.0 { [lo, hi] } else { [hi, lo] } {
+            ot.push(t);
+            ov.push(v);
+        }
+    };
+    // (index, t, v) of the bucket's minimum and maximum so far.
+    let (mut lo, mut hi) = ((0, 0.0, 0.0), (0, 0.0, 0.0));
+    let mut filled = 0;
+    let samples = t.iter().flatten().zip(v.iter().flatten());
+    for (i, (&ts, &x)) in samples.enumerate() {
+        if filled == 0 {
+            (lo, hi) = ((i, ts, x), (i, ts, x));
+        } else {
+            if x < lo.2 {
+                lo = (i, ts, x);
             }
-            if v[i] > v[hi] {
-                hi = i;
+            if x > hi.2 {
+                hi = (i, ts, x);
             }
         }
-        for i in if lo <= hi { [lo, hi] } else { [hi, lo] } {
-            ot.push(t[i]);
-            ov.push(v[i]);
+        filled += 1;
+        if filled == size {
+            emit(lo, hi);
+            filled = 0;
         }
     }
+    if filled > 0 {
+        emit(lo, hi);
+    }
     (ot, ov)
+}
+
+/// The decimated series response (fields in the order `serde_json::json!` sorted them before:
+/// the bytes did not change when the `Value` tree was dropped for speed).
+#[derive(serde::Serialize)]
+struct DecimatedBody<'a> {
+    channels: BTreeMap<&'a str, TimeValues>,
+    decimated: bool,
+    run: RunId,
+    samples: usize,
+}
+
+#[derive(serde::Serialize)]
+struct TimeValues {
+    t: Vec<f64>,
+    v: Vec<f64>,
 }
 
 #[utoipa::path(get, path = "/api/runs/{id}/series", tag = "runs",
@@ -184,17 +217,27 @@ async fn decimated(
     if !wanted.contains(&"t") {
         wanted.push("t");
     }
-    let data = state.store.read_series(id, &wanted, from, to).await?;
+    let data = state
+        .store
+        .read_series_pieces(id, &wanted, from, to)
+        .await?;
     tokio::task::spawn_blocking(move || {
         let t = data.get("t").map(Vec::as_slice).unwrap_or(&[]);
+        let samples = t.iter().map(Vec::len).sum::<usize>();
         let mut out = BTreeMap::new();
         for ch in channels.iter().filter(|c| **c != "t") {
             let v = data.get(*ch).map(Vec::as_slice).unwrap_or(&[]);
-            let (dt, dv) = min_max(t, v, max_points);
-            out.insert(*ch, json!({"t": dt, "v": dv}));
+            let (t, v) = min_max(t, v, max_points);
+            out.insert(*ch, TimeValues { t, v });
         }
-        let body = json!({"run": id, "samples": t.len(), "decimated": t.len() > max_points, "channels": out});
-        Bytes::from(body.to_string())
+        let body = DecimatedBody {
+            channels: out,
+            decimated: samples > max_points,
+            run: id,
+            samples,
+        };
+        // Only numbers (NaN as null) and strings: serializing cannot fail.
+        Bytes::from(serde_json::to_vec(&body).expect("numbers and strings serialize"))
     })
     .await
     .map_err(|e| ApiError {
@@ -223,4 +266,81 @@ pub(super) async fn series_csv(
     let columns: Vec<&[f64]> = CHANNELS.iter().map(|c| data[*c].as_slice()).collect();
     let csv = crate::rig::series::csv_of(&columns);
     Ok(([(header::CONTENT_TYPE, "text/csv")], csv))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::min_max;
+
+    /// The decimation by index over one whole column (what `min_max` did before it streamed
+    /// over pieces): the oracle.
+    fn by_index(t: &[f64], v: &[f64], max_points: usize) -> (Vec<f64>, Vec<f64>) {
+        if v.len() <= max_points {
+            return (t.to_vec(), v.to_vec());
+        }
+        let size = v.len().div_ceil((max_points / 2).max(1));
+        let (mut ot, mut ov) = (Vec::new(), Vec::new());
+        for start in (0..v.len()).step_by(size) {
+            let (mut lo, mut hi) = (start, start);
+            for i in start..(start + size).min(v.len()) {
+                if v[i] < v[lo] {
+                    lo = i;
+                }
+                if v[i] > v[hi] {
+                    hi = i;
+                }
+            }
+            for i in if lo <= hi { [lo, hi] } else { [hi, lo] } {
+                ot.push(t[i]);
+                ov.push(v[i]);
+            }
+        }
+        (ot, ov)
+    }
+
+    #[test]
+    fn pieces_decimate_like_one_column() {
+        let mut x = 7u64;
+        let mut rand = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for trial in 0..200 {
+            let n = (rand() % 5000) as usize;
+            let t: Vec<f64> = (0..n).map(|k| k as f64 * 1e-3).collect();
+            // Plateaus (ties), spikes and the odd NaN.
+            let v: Vec<f64> = (0..n)
+                .map(|k| match rand() % 50 {
+                    0 => f64::NAN,
+                    1..=20 => (k / 37) as f64,
+                    _ => (rand() % 1000) as f64 * 0.01 - 5.0,
+                })
+                .collect();
+            let max_points = [1, 2, 3, 10, 999, 2000, 6000][trial % 7];
+            // Cut both columns at the same random places, as chunks are.
+            let mut cuts: Vec<usize> = (0..(rand() % 6))
+                .map(|_| (rand() as usize) % (n + 1))
+                .collect();
+            cuts.extend([0, n]);
+            cuts.sort_unstable();
+            let split = |c: &[f64]| -> Vec<Vec<f64>> {
+                cuts.windows(2).map(|w| c[w[0]..w[1]].to_vec()).collect()
+            };
+            let (want_t, want_v) = by_index(&t, &v, max_points);
+            let (got_t, got_v) = min_max(&split(&t), &split(&v), max_points);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&got_t),
+                bits(&want_t),
+                "trial {trial}: n {n}, max {max_points}"
+            );
+            assert_eq!(
+                bits(&got_v),
+                bits(&want_v),
+                "trial {trial}: n {n}, max {max_points}"
+            );
+        }
+    }
 }

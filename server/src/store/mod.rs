@@ -8,6 +8,7 @@
 //! written once, in one transaction, by [`Store::finish_run`].
 
 mod codec;
+mod parallel;
 
 use crate::rig::criteria::{Op, Verdict, Window};
 use crate::rig::lockstep::{RunEnd, RunResult};
@@ -366,9 +367,11 @@ impl Store {
                 columns: series.copy_range(index * CHUNK_SAMPLES, CHUNK_SAMPLES),
             })
             .collect();
-        let chunks = tokio::task::spawn_blocking(move || encode_chunks(&missing))
-            .await
-            .map_err(|e| StoreError::Corrupt(format!("series encoder panicked: {e}")))?;
+        let chunks: Vec<EncodedChunk> = parallel::on_every_core(missing, encode_chunks)
+            .await?
+            .into_iter()
+            .flatten()
+            .collect();
 
         let mut tx = self.pool.begin().await?;
         let done = sqlx::query(sqlf!(

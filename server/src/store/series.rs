@@ -13,6 +13,25 @@ impl Store {
         from_s: Option<f64>,
         to_s: Option<f64>,
     ) -> Result<BTreeMap<String, Vec<f64>>, StoreError> {
+        let pieces = self
+            .read_series_pieces(run_id, channels, from_s, to_s)
+            .await?;
+        Ok(pieces
+            .into_iter()
+            .map(|(channel, pieces)| (channel, pieces.concat()))
+            .collect())
+    }
+
+    /// [`read_series`](Self::read_series) with each column left in its chunks' pieces, in time
+    /// order: for a reader that streams over them (decimation) instead of paying for a whole
+    /// run's columns to be copied together (~3 MB for the dashboard's 7 channels).
+    pub async fn read_series_pieces(
+        &self,
+        run_id: RunId,
+        channels: &[&str],
+        from_s: Option<f64>,
+        to_s: Option<f64>,
+    ) -> Result<BTreeMap<String, Vec<Vec<f64>>>, StoreError> {
         let wanted: Vec<&str> = if channels.is_empty() {
             CHANNELS.to_vec()
         } else {
@@ -35,7 +54,7 @@ impl Store {
         let windowed = from_s.is_some() || to_s.is_some();
         let lo = from_s.unwrap_or(f64::NEG_INFINITY);
         let hi = to_s.unwrap_or(f64::INFINITY);
-        let mut out: BTreeMap<String, Vec<f64>> =
+        let mut out: BTreeMap<String, Vec<Vec<f64>>> =
             wanted.iter().map(|c| (c.to_string(), Vec::new())).collect();
         if lo >= hi {
             return Ok(out);
@@ -64,9 +83,11 @@ impl Store {
         let rows = q.fetch_all(&self.pool).await?;
         // Decoding is CPU work (tens of ms for a whole run): off the async workers, on every
         // core.
-        let rows = tokio::task::spawn_blocking(move || decode_rows(rows))
-            .await
-            .map_err(|e| StoreError::Corrupt(format!("series decoder panicked: {e}")))??;
+        let mut decoded_rows = Vec::with_capacity(rows.len());
+        for part in parallel::on_every_core(rows, decode_rows).await? {
+            decoded_rows.extend(part?);
+        }
+        let rows = decoded_rows;
         let mut decoded: BTreeMap<String, Vec<(i64, Vec<f64>)>> = BTreeMap::new();
         for (channel, index, values) in rows {
             decoded.entry(channel).or_default().push((index, values));
@@ -84,19 +105,22 @@ impl Store {
             _ => BTreeMap::new(),
         };
         for c in &wanted {
-            let Some(chunks) = decoded.get(*c) else {
+            let Some(chunks) = decoded.remove(*c) else {
                 continue;
             };
             let col = out.get_mut(*c).expect("every wanted channel has a column");
-            for (index, values) in chunks {
-                match ranges.get(index) {
-                    Some(&(a, b)) if windowed => col.extend_from_slice(&values[a..b]),
-                    _ if windowed => {
+            for (index, mut values) in chunks {
+                if windowed {
+                    let Some(&(a, b)) = ranges.get(&index) else {
                         return Err(StoreError::Corrupt(format!(
                             "run {run_id}: chunk {index} of {c} has no t chunk"
                         )));
-                    }
-                    _ => col.extend_from_slice(values),
+                    };
+                    values.truncate(b);
+                    values.drain(..a);
+                }
+                if !values.is_empty() {
+                    col.push(values);
                 }
             }
         }
@@ -155,58 +179,19 @@ impl Store {
 /// A stored chunk row: channel, chunk index, samples, encoding, data.
 type ChunkRow = (String, i64, i64, String, Vec<u8>);
 
-/// Decodes chunk rows on every core, keeping their order.
+/// Decodes chunk rows, keeping their order.
 fn decode_rows(rows: Vec<ChunkRow>) -> Result<Vec<(String, i64, Vec<f64>)>, StoreError> {
-    let decode = |part: &[ChunkRow]| -> Result<Vec<(String, i64, Vec<f64>)>, StoreError> {
-        part.iter()
-            .map(|(channel, index, n, encoding, data)| {
-                let values = codec::decode(encoding, data, *n as usize)?;
-                Ok((channel.clone(), *index, values))
-            })
-            .collect()
-    };
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(rows.len())
-        .max(1);
-    if threads <= 1 {
-        return decode(&rows);
-    }
-    let per = rows.len().div_ceil(threads);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = rows
-            .chunks(per)
-            .map(|part| scope.spawn(move || decode(part)))
-            .collect();
-        let mut out = Vec::with_capacity(rows.len());
-        for h in handles {
-            out.extend(h.join().expect("a series decoder thread panicked")?);
-        }
-        Ok(out)
-    })
+    rows.into_iter()
+        .map(|(channel, index, n, encoding, data)| {
+            let values = codec::decode(&encoding, &data, n as usize)?;
+            Ok((channel, index, values))
+        })
+        .collect()
 }
 
-/// The given chunks, every channel, on every core (scoped threads; the caller is already off
-/// the async workers): the chunks are independent.
-pub(super) fn encode_chunks(chunks: &[SeriesChunk]) -> Vec<EncodedChunk> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(chunks.len())
-        .max(1);
-    if threads <= 1 {
-        return chunks.iter().flat_map(encode_chunk).collect();
-    }
-    let per = chunks.len().div_ceil(threads);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = chunks
-            .chunks(per)
-            .map(|part| scope.spawn(move || part.iter().flat_map(encode_chunk).collect::<Vec<_>>()))
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a series encoder thread panicked"))
-            .collect()
-    })
+/// Encodes the given chunks, every channel.
+pub(super) fn encode_chunks(chunks: Vec<SeriesChunk>) -> Vec<EncodedChunk> {
+    chunks.iter().flat_map(encode_chunk).collect()
 }
 
 /// Every channel of one chunk recorded during a run.

@@ -1,0 +1,471 @@
+//! Lossless encodings of a chunk of f64 samples (the `encoding` column of `series_chunks`).
+//!
+//! The store writes [`XOR_SHUFFLE_ZSTD`] or [`XOR2_SHUFFLE_ZSTD`]; every older encoding still
+//! decodes, so a database from any earlier version reads unchanged.
+
+mod flate;
+mod planes;
+mod scaled;
+
+use super::StoreError;
+
+/// Raw IEEE 754 little-endian, 8 bytes per sample.
+pub const RAW: &str = "f64le";
+/// Raw, deflate-compressed (written before migration 0003).
+pub const DEFLATE: &str = "f64le+deflate";
+/// Each value's bits XOR the previous value's, bytes transposed, then deflate (what the store
+/// wrote until migration 0002: a smooth signal's sign, exponent and high mantissa bytes become long zero runs).
+pub const XOR_SHUFFLE_DEFLATE: &str = "f64le+xor+shuffle+deflate";
+
+/// Each value's bits XOR the previous value's, bytes transposed as in [`XOR_SHUFFLE_DEFLATE`],
+/// then runs of zero octets replaced by counts (what the store wrote from migration 0002 to 0003).
+/// A tenth of the CPU of deflate both ways, about the same size on the rig's channels: the
+/// octets deflate could squeeze are mostly those zero runs (the sign, exponent and high mantissa
+/// planes of smooth signals, and every plane of a value that repeats); the low mantissa planes
+/// of the truth channels are noise to any entropy coder.
+///
+/// Token stream, until the `8 n` octets of the transposed planes are produced:
+/// - `0x00..=0x7F c`: `c + 1` literal octets follow;
+/// - `0x80..=0xFE c`: `c - 0x7F` zero octets (1..=127);
+/// - `0xFF`: zero octets, their count as an unsigned LEB128 after the token.
+pub const XOR_SHUFFLE_ZRLE: &str = "f64le+xor+shuffle+zrle";
+
+/// [`XOR_SHUFFLE_ZRLE`] but each value's bits XOR its linear extrapolation from the two before
+/// (`2 x[k-1] - x[k-2]`, exact IEEE 754 arithmetic, so the decoder forms the same prediction;
+/// the previous value where that or its inputs are not finite, and for the second sample; 0 for
+/// the first). A smooth signal sampled at 1 kHz agrees with its extrapolation to ~7 digits,
+/// against ~4 with the previous value: two to three more zero planes.
+pub const XOR2_SHUFFLE_ZRLE: &str = "f64le+xor2+shuffle+zrle";
+
+/// Zero runs shorter than this stay inside a literal (a run costs a token and splits the
+/// literal: two octets).
+#[cfg(test)]
+const MIN_ZERO_RUN: usize = 3;
+
+/// The byte planes of [`XOR_SHUFFLE_ZRLE`] (XOR with the previous value, 8 planes) as one zstd
+/// frame (RFC 8878, level [`ZSTD_LEVEL`], content size in the header, no checksum: SQLite's
+/// pages are the integrity layer). What the store writes since migration 0003. zstd finds the
+/// planes' zero runs as matches and Huffman-codes the octets of the noisy mid-mantissa planes
+/// that zero runs leave (what deflate did for some planes before), about 4x faster than the
+/// zero-run + deflate container on the rig's channels, both ways, at the same size.
+pub const XOR_SHUFFLE_ZSTD: &str = "f64le+xor+shuffle+zstd";
+
+/// [`XOR_SHUFFLE_ZSTD`] with the linear extrapolation of [`XOR2_SHUFFLE_ZRLE`] as predictor.
+pub const XOR2_SHUFFLE_ZSTD: &str = "f64le+xor2+shuffle+zstd";
+
+/// Every value an integer over a fixed scale (the DUT's telemetry in wire units): the scale as
+/// f64 LE, then one zstd frame of the byte planes of the integers' first differences, zigzag
+/// coded (`(d << 1) ^ (d >> 63)`, as u64 LE). See `codec/scaled.rs`.
+pub const SCALED_DELTA_ZSTD: &str = "f64le+scaled+delta+shuffle+zstd";
+
+/// zstd level 1: measured on a paper-b run's 96 chunks, levels 1 and 3 store 2.05 and 2.01 MB
+/// (raw 5.76 MB) at 10.8 and 13.4 ms of one core; negative levels save little time and lose
+/// 2-10 % of size.
+const ZSTD_LEVEL: i32 = 1;
+
+/// Encodes `values` as [`SCALED_DELTA_ZSTD`] when they are integers over a scale, else with the
+/// predictor that leaves more zero octets: the previous value (best
+/// where values repeat: the scaled integers the DUT reports) or the linear extrapolation (best
+/// on smooth signals: the plant's state, time); [`RAW`] when compression saves nothing (e.g.
+/// one sample).
+pub fn encode(values: &[f64]) -> (&'static str, Vec<u8>) {
+    let raw_len = values.len() * 8;
+    if let Some(packed) = scaled::encode(values).filter(|p| p.len() < raw_len) {
+        return (SCALED_DELTA_ZSTD, packed);
+    }
+    let linear = prefers_extrapolation(values);
+    let packed = SHUFFLED.with(|buf| {
+        let mut shuffled = buf.borrow_mut();
+        if linear {
+            xor_shuffle_into::<true>(values, &mut shuffled);
+        } else {
+            xor_shuffle_into::<false>(values, &mut shuffled);
+        }
+        zstd_compress(&shuffled)
+    });
+    match packed {
+        Some(packed) if packed.len() < raw_len => {
+            let encoding = if linear {
+                XOR2_SHUFFLE_ZSTD
+            } else {
+                XOR_SHUFFLE_ZSTD
+            };
+            (encoding, packed)
+        }
+        _ => (RAW, values.iter().flat_map(|v| v.to_le_bytes()).collect()),
+    }
+}
+
+/// Zero octets in `x` (SWAR: 0x80 in each zero octet of the mask, exactly).
+#[inline]
+fn zero_octets(x: u64) -> u32 {
+    const LOW7: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+    (!(((x & LOW7).wrapping_add(LOW7)) | x | LOW7)).count_ones()
+}
+
+/// Whether the linear extrapolation leaves more zero octets than the previous value, judged on
+/// every [`PREDICTOR_STRIDE`]-th sample (the zero octets are what the entropy stage removes):
+/// a tenth of the encoder's time instead of a quarter, and the same choice on every channel of
+/// the rig (a channel is smooth or steppy throughout a chunk, not by the sample).
+fn prefers_extrapolation(values: &[f64]) -> bool {
+    let (mut zeros_prev, mut zeros_linear) = (0u64, 0u64);
+    for k in (2..values.len()).step_by(PREDICTOR_STRIDE) {
+        let (a, b) = (values[k - 1], values[k - 2]);
+        let bits = values[k].to_bits();
+        zeros_prev += u64::from(zero_octets(bits ^ a.to_bits()));
+        zeros_linear += u64::from(zero_octets(bits ^ extrapolate(a, b, k)));
+    }
+    zeros_linear > zeros_prev
+}
+
+/// Samples between two that [`prefers_extrapolation`] looks at.
+const PREDICTOR_STRIDE: usize = 4;
+
+thread_local! {
+    /// One zstd context per encoding or decoding thread: creating one allocates its tables,
+    /// which would cost as much as compressing a chunk.
+    static ZSTD_COMPRESSOR: std::cell::RefCell<Option<zstd::bulk::Compressor<'static>>> =
+        std::cell::RefCell::new(zstd::bulk::Compressor::new(ZSTD_LEVEL).ok());
+    static ZSTD_DECOMPRESSOR: std::cell::RefCell<Option<zstd::bulk::Decompressor<'static>>> =
+        std::cell::RefCell::new(zstd::bulk::Decompressor::new().ok());
+}
+
+thread_local! {
+    /// The planes of the chunk being encoded, and zstd's output, reused (a chunk's 64 KiB, fresh
+    /// for every channel, cost page faults and zeroing as a new allocation).
+    static SHUFFLED: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+    static PACKED: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// `None` only when zstd could not allocate its context; the caller stores the chunk raw.
+fn zstd_compress(bytes: &[u8]) -> Option<Vec<u8>> {
+    ZSTD_COMPRESSOR.with(|c| {
+        let mut c = c.borrow_mut();
+        let c = c.as_mut()?;
+        PACKED.with(|out| {
+            let mut out = out.borrow_mut();
+            out.clear();
+            out.reserve(zstd::zstd_safe::compress_bound(bytes.len()));
+            let n = c.compress_to_buffer(bytes, &mut *out).ok()?;
+            Some(out[..n].to_vec())
+        })
+    })
+}
+
+/// The frame's octets into `out` (replacing its contents), at most its capacity, which is at
+/// least `expect`: a frame claiming more than that is refused before any of it is written, and
+/// any other wrong length by the caller's check.
+fn zstd_decompress(data: &[u8], expect: usize, out: &mut Vec<u8>) -> Result<(), StoreError> {
+    let corrupt = |why: String| StoreError::Corrupt(format!("series chunk (zstd): {why}"));
+    ZSTD_DECOMPRESSOR.with(|d| {
+        let mut d = d.borrow_mut();
+        let d = d
+            .as_mut()
+            .ok_or_else(|| corrupt("cannot allocate a zstd context".into()))?;
+        out.clear();
+        out.reserve(expect);
+        d.decompress_to_buffer(data, out)
+            .map_err(|e| corrupt(e.to_string()))?;
+        Ok(())
+    })
+}
+
+thread_local! {
+    /// The planes of the chunk being decoded, reused as [`SHUFFLED`] is when encoding.
+    static PLAIN: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// The prediction of the next value's bits from the last two values (see [`XOR2_SHUFFLE_ZRLE`]).
+#[inline]
+fn extrapolate(a: f64, b: f64, k: usize) -> u64 {
+    if k < 2 {
+        return if k == 0 { 0 } else { a.to_bits() };
+    }
+    let p = 2.0 * a - b;
+    if a.is_finite() && b.is_finite() && p.is_finite() {
+        p.to_bits()
+    } else {
+        a.to_bits()
+    }
+}
+
+/// XOR with the prediction (previous value, or with `LINEAR` its extrapolation), then byte
+/// planes: all octets 0, all octets 1, ...
+#[cfg(test)]
+fn xor_shuffle<const LINEAR: bool>(values: &[f64]) -> Vec<u8> {
+    let mut shuffled = Vec::new();
+    xor_shuffle_into::<LINEAR>(values, &mut shuffled);
+    shuffled
+}
+
+/// [`xor_shuffle`] into `shuffled`, replacing what it held.
+fn xor_shuffle_into<const LINEAR: bool>(values: &[f64], shuffled: &mut Vec<u8>) {
+    let n = values.len();
+    shuffled.clear();
+    shuffled.resize(n * 8, 0);
+    let (p0, rest) = shuffled.split_at_mut(n);
+    let (p1, rest) = rest.split_at_mut(n);
+    let (p2, rest) = rest.split_at_mut(n);
+    let (p3, rest) = rest.split_at_mut(n);
+    let (p4, rest) = rest.split_at_mut(n);
+    let (p5, rest) = rest.split_at_mut(n);
+    let (p6, p7) = rest.split_at_mut(n);
+    let (mut prev, mut a, mut b) = (0u64, 0.0, 0.0);
+    for (k, v) in values.iter().enumerate() {
+        let bits = v.to_bits();
+        let pred = if LINEAR { extrapolate(a, b, k) } else { prev };
+        let x = (bits ^ pred).to_le_bytes();
+        prev = bits;
+        (b, a) = (a, *v);
+        p0[k] = x[0];
+        p1[k] = x[1];
+        p2[k] = x[2];
+        p3[k] = x[3];
+        p4[k] = x[4];
+        p5[k] = x[5];
+        p6[k] = x[6];
+        p7[k] = x[7];
+    }
+}
+
+/// Decodes `n` samples stored with `encoding`.
+pub fn decode(encoding: &str, data: &[u8], n: usize) -> Result<Vec<f64>, StoreError> {
+    let linear = encoding == XOR2_SHUFFLE_ZRLE || encoding == XOR2_SHUFFLE_ZSTD;
+    match encoding {
+        XOR_SHUFFLE_ZSTD | XOR2_SHUFFLE_ZSTD => PLAIN.with(|buf| {
+            let mut buf = buf.borrow_mut();
+            zstd_decompress(data, n * 8, &mut buf)?;
+            from_planes(&buf, n, linear)
+        }),
+        SCALED_DELTA_ZSTD => scaled::decode(data, n),
+        RAW => from_raw(data, n),
+        DEFLATE => from_raw(&flate::inflate(data, n * 8)?, n),
+        XOR_SHUFFLE_DEFLATE => from_planes(&flate::inflate(data, n * 8)?, n, false),
+        XOR_SHUFFLE_ZRLE | XOR2_SHUFFLE_ZRLE => {
+            from_planes(&planes::unpack_planes(data, n)?, n, linear)
+        }
+        other => Err(StoreError::Corrupt(format!("unknown encoding {other:?}"))),
+    }
+}
+
+fn check_len(bytes: &[u8], n: usize) -> Result<(), StoreError> {
+    if bytes.len() == n * 8 {
+        Ok(())
+    } else {
+        Err(StoreError::Corrupt(format!(
+            "series chunk holds {} bytes, {n} samples need {}",
+            bytes.len(),
+            n * 8
+        )))
+    }
+}
+
+fn from_raw(bytes: &[u8], n: usize) -> Result<Vec<f64>, StoreError> {
+    check_len(bytes, n)?;
+    Ok(bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect())
+}
+
+/// Undoes [`xor_shuffle`]: one pass gathering each value's 8 octets from the planes and
+/// undoing the prediction (sequential anyway: each prediction needs the values before it).
+fn from_planes(bytes: &[u8], n: usize, linear: bool) -> Result<Vec<f64>, StoreError> {
+    check_len(bytes, n)?;
+    let (p0, rest) = bytes.split_at(n);
+    let (p1, rest) = rest.split_at(n);
+    let (p2, rest) = rest.split_at(n);
+    let (p3, rest) = rest.split_at(n);
+    let (p4, rest) = rest.split_at(n);
+    let (p5, rest) = rest.split_at(n);
+    let (p6, p7) = rest.split_at(n);
+    let p7 = &p7[..n];
+    let mut out: Vec<f64> = Vec::with_capacity(n);
+    let (mut a, mut b) = (0.0f64, 0.0f64);
+    for k in 0..n {
+        let r = u64::from_le_bytes([p0[k], p1[k], p2[k], p3[k], p4[k], p5[k], p6[k], p7[k]]);
+        let pred = if linear {
+            extrapolate(a, b, k)
+        } else {
+            a.to_bits()
+        };
+        let v = f64::from_bits(pred ^ r);
+        out.push(v);
+        (b, a) = (a, v);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// A smooth signal plus 24 bits of noise in its mantissa (what the sensor-noise channels
+    /// look like).
+    fn noisy(n: usize) -> Vec<f64> {
+        let mut x = 1u64;
+        (0..n)
+            .map(|k| {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (k as f64 * 1e-3).sin() + ((x >> 40) as f64) * 1e-9
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_encoding_round_trips_bit_exactly() {
+        let v: Vec<f64> = (0..1000)
+            .map(|k| (k as f64 * 0.01).sin() * 3.0)
+            .chain([f64::NAN, -0.0, f64::INFINITY, f64::MIN_POSITIVE, 0.0])
+            .collect();
+        let raw: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        assert_eq!(bits(&decode(RAW, &raw, v.len()).unwrap()), bits(&v));
+        assert_eq!(
+            bits(&decode(DEFLATE, &flate::deflate(&raw), v.len()).unwrap()),
+            bits(&v)
+        );
+        let old = flate::deflate(&xor_shuffle::<false>(&v));
+        assert_eq!(
+            bits(&decode(XOR_SHUFFLE_DEFLATE, &old, v.len()).unwrap()),
+            bits(&v)
+        );
+        let (encoding, data) = encode(&v);
+        assert_eq!(bits(&decode(encoding, &data, v.len()).unwrap()), bits(&v));
+        // Noise-free repeats compress; a single sample does not, and stays raw.
+        let (encoding, data) = encode(&[0.25; 4096]);
+        assert!(
+            encoding != RAW && data.len() < 200,
+            "{encoding}: {}",
+            data.len()
+        );
+        assert_eq!(encode(&[std::f64::consts::PI]).0, RAW);
+        assert!(decode(RAW, &raw[1..], v.len()).is_err());
+        assert!(decode("zstd", &raw, v.len()).is_err());
+    }
+
+    #[test]
+    fn both_zstd_predictors_round_trip_the_edges() {
+        // Extremes the extrapolation overflows on, signed zeros, NaN payloads.
+        let edge = [
+            f64::MAX,
+            -f64::MAX,
+            f64::MAX,
+            0.0,
+            -0.0,
+            f64::from_bits(0x7ff8_dead_beef_0001),
+            1.0,
+            -f64::INFINITY,
+            3.0,
+            5.0,
+            7.0,
+            f64::MIN_POSITIVE / 3.0,
+        ];
+        for (encoding, shuffled) in [
+            (XOR_SHUFFLE_ZSTD, xor_shuffle::<false>(&edge)),
+            (XOR2_SHUFFLE_ZSTD, xor_shuffle::<true>(&edge)),
+        ] {
+            let data = zstd_compress(&shuffled).unwrap();
+            assert_eq!(
+                bits(&decode(encoding, &data, edge.len()).unwrap()),
+                bits(&edge),
+                "{encoding}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_predictor_is_chosen_by_its_zero_octets() {
+        // A smooth signal picks the extrapolation and packs well below raw.
+        let smooth: Vec<f64> = (0..8192).map(|k| (f64::from(k) * 1e-3).sin()).collect();
+        let (encoding, data) = encode(&smooth);
+        assert_eq!(encoding, XOR2_SHUFFLE_ZSTD);
+        assert_eq!(
+            bits(&decode(encoding, &data, smooth.len()).unwrap()),
+            bits(&smooth)
+        );
+        assert!(data.len() < 8192 * 8 * 6 / 10, "{}", data.len());
+        // Repeated steps (a held value) pick the previous value.
+        let steps: Vec<f64> = (0..8192)
+            .map(|k| f64::from(k / 50) * std::f64::consts::PI)
+            .collect();
+        assert_eq!(encode(&steps).0, XOR_SHUFFLE_ZSTD);
+        // The sampled count makes the choice that counting every zero octet of both sets of
+        // planes makes.
+        let zeros = |b: &[u8]| b.iter().filter(|&&x| x == 0).count();
+        for v in [&smooth[..], &steps[..], &noisy(8192)[..]] {
+            assert_eq!(
+                prefers_extrapolation(v),
+                zeros(&xor_shuffle::<true>(v)) > zeros(&xor_shuffle::<false>(v))
+            );
+        }
+        assert!(!prefers_extrapolation(&[]) && !prefers_extrapolation(&[1.0, 2.0]));
+        // Noise in the mantissa still round-trips and still compresses.
+        let n = noisy(8192);
+        let (encoding, data) = encode(&n);
+        assert_ne!(encoding, RAW);
+        assert_eq!(bits(&decode(encoding, &data, n.len()).unwrap()), bits(&n));
+    }
+
+    #[test]
+    fn a_zstd_frame_of_the_wrong_length_is_refused() {
+        let v: Vec<f64> = (0..100).map(|k| (f64::from(k) * 0.01).sin()).collect();
+        let (encoding, data) = encode(&v);
+        assert_eq!(encoding, XOR2_SHUFFLE_ZSTD);
+        assert!(
+            decode(encoding, &data, v.len() - 1).is_err(),
+            "longer than asked"
+        );
+        assert!(
+            decode(encoding, &data, v.len() + 1).is_err(),
+            "shorter than asked"
+        );
+        assert!(decode(encoding, &data[..data.len() - 1], v.len()).is_err());
+    }
+
+    /// Every decoder survives arbitrary bytes: an error or the right length, never a panic.
+    #[test]
+    fn arbitrary_bytes_never_panic_any_decoder() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let v: Vec<f64> = (0..512).map(|k| (f64::from(k) * 0.01).sin()).collect();
+        for encoding in [
+            RAW,
+            DEFLATE,
+            XOR_SHUFFLE_DEFLATE,
+            XOR_SHUFFLE_ZRLE,
+            XOR2_SHUFFLE_ZRLE,
+            XOR_SHUFFLE_ZSTD,
+            XOR2_SHUFFLE_ZSTD,
+            SCALED_DELTA_ZSTD,
+        ] {
+            for trial in 0..300 {
+                let len = (next() % 600) as usize;
+                let mut data: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+                if trial % 3 == 0 {
+                    // Mostly valid: a real encoding with a few octets flipped.
+                    let (_, good) = encode(&v);
+                    data = good;
+                    for _ in 0..3 {
+                        let i = (next() as usize) % data.len();
+                        data[i] ^= next() as u8 | 1;
+                    }
+                }
+                let n = (next() % 600) as usize;
+                if let Ok(out) = decode(encoding, &data, n) {
+                    assert_eq!(out.len(), n);
+                }
+            }
+        }
+    }
+}
