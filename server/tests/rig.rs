@@ -248,10 +248,10 @@ fn a_realtime_run_on_the_pty_link_completes_and_reports_its_timing() {
     }
     assert!(t.overruns.is_some());
     assert!(!t.jitter_histogram.is_empty());
-    assert!(
-        r.realtime.is_some(),
-        "the run records the scheduling it got"
-    );
+    let setup = r.realtime.expect("the run records the scheduling it got");
+    // The firmware process the rig started was asked for SCHED_FIFO too; whether it got it
+    // depends on the privileges here, but the rig always tries, and says so, for a pty DUT.
+    assert!(setup.dut_sched_fifo.is_some(), "{setup:?}");
     // Most frames are answered; a noisy host may lose a few at the very end.
     assert!(t.frames_lost < 30, "{} frames lost", t.frames_lost);
 }

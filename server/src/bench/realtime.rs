@@ -69,8 +69,8 @@ pub fn run_pty(rate_hz: u32, duration_s: f64) -> anyhow::Result<(TimingMetrics, 
         .with_context(|| format!("real-time pty run at {rate_hz} Hz"))?;
     let setup = result.realtime.map_or("?".into(), |s| {
         format!(
-            "SCHED_FIFO {}, memory locked {}, cpu {:?}",
-            s.sched_fifo, s.memory_locked, s.cpu
+            "SCHED_FIFO {}, memory locked {}, cpu {:?}, firmware process SCHED_FIFO {:?}",
+            s.sched_fifo, s.memory_locked, s.cpu, s.dut_sched_fifo
         )
     });
     Ok((result.timing, setup))

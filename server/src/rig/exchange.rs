@@ -99,6 +99,9 @@ pub struct RealtimeSetup {
     pub memory_locked: bool,
     pub cpu: Option<usize>,
     pub spin_window_us: u64,
+    /// Whether the DUT process the rig started got SCHED_FIFO too (on the other core); `None`
+    /// when the DUT is no local process (serial hardware).
+    pub dut_sched_fifo: Option<bool>,
 }
 
 /// A rig-side frame counter: the header seq of everything the rig sends.

@@ -29,11 +29,16 @@ const DRAIN_SLICE: Duration = Duration::from_micros(50);
 /// How long after sending a sensor frame the loop polls for its reply without sleeping.
 const REPLY_SPIN: Duration = Duration::from_micros(150);
 
+/// The SCHED_FIFO priority of the real-time loop (a local DUT process gets one less).
+pub(crate) const RT_PRIORITY: libc::c_int = 50;
+
 /// Asks the OS for real-time treatment of the calling thread; records what was granted.
 pub(crate) fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
     // SAFETY: plain syscalls on the calling thread with initialized arguments.
     let sched_fifo = unsafe {
-        let param = libc::sched_param { sched_priority: 50 };
+        let param = libc::sched_param {
+            sched_priority: RT_PRIORITY,
+        };
         libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0
     };
     // SAFETY: as above. Timer slack 1 ns: the short sleeps between reply drains wake when asked,
@@ -57,6 +62,7 @@ pub(crate) fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
         memory_locked,
         cpu: pinned,
         spin_window_us: SPIN_WINDOW.as_micros() as u64,
+        dut_sched_fifo: None,
     }
 }
 
@@ -107,11 +113,16 @@ pub fn run(
         .ok()
         .map(|n| n.get() - 1)
         .filter(|&c| c > 0);
+    // A firmware process the rig started goes on the first core, away from the loop's.
+    let dut_sched_fifo = link.raise_dut_priority(cpu.map(|_| 0));
     std::thread::scope(|scope| {
         std::thread::Builder::new()
             .name("wiprig-rt".into())
             .spawn_scoped(scope, move || {
-                let setup = claim_realtime(cpu);
+                let setup = RealtimeSetup {
+                    dut_sched_fifo,
+                    ..claim_realtime(cpu)
+                };
                 let result = run_loop(spec, index, link, setup, tap);
                 release_realtime(&setup);
                 result

@@ -129,4 +129,10 @@ pub trait Link: Send {
     fn decoder_stats(&self) -> DecoderStats {
         DecoderStats::default()
     }
+    /// For a real-time run: gives the DUT process this rig started (the emulated DSP) real-time
+    /// scheduling, pinned to `cpu` when given. `None` when the DUT is no local process (real
+    /// hardware, in-process links); else whether SCHED_FIFO was granted.
+    fn raise_dut_priority(&mut self, _cpu: Option<usize>) -> Option<bool> {
+        None
+    }
 }
