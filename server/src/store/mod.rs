@@ -44,7 +44,7 @@ macro_rules! sqlf {
 mod series;
 mod types;
 
-use series::encode_chunks;
+use series::encode_in_place;
 use types::{CampaignRaw, RunRaw, invalid};
 
 const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.status, \
@@ -355,23 +355,23 @@ impl Store {
             ));
         }
         // Encode before taking the write lock: the transaction holds it for the inserts only.
-        // Encoding is CPU work: off the async workers, on copies of the chunks it needs.
         // Chunks stored while the run ran are not written again: only the others (normally the
-        // last, partial one) are copied out and encoded.
+        // last, partial one) are encoded.
         let skip = self.stored_chunks(id).await?;
-        let missing: Vec<SeriesChunk> = (0..series.len().div_ceil(CHUNK_SAMPLES))
+        let missing: Vec<usize> = (0..series.len().div_ceil(CHUNK_SAMPLES))
             .filter(|i| !skip.contains(i))
-            .map(|index| SeriesChunk {
-                index,
-                first_sample: index * CHUNK_SAMPLES,
-                columns: series.copy_range(index * CHUNK_SAMPLES, CHUNK_SAMPLES),
-            })
             .collect();
-        let chunks: Vec<EncodedChunk> = parallel::on_every_core(missing, encode_chunks)
-            .await?
-            .into_iter()
-            .flatten()
-            .collect();
+        // The chunks are encoded where they lie in `result`, which this borrows, so the work
+        // stays on this thread (and one scoped helper) instead of going to the blocking pool;
+        // `block_in_place` hands this worker's other tasks to the other workers meanwhile. A
+        // current-thread runtime (tests, one-off tools) just waits the few ms.
+        let multi_thread = tokio::runtime::Handle::try_current()
+            .is_ok_and(|h| h.runtime_flavor() == tokio::runtime::RuntimeFlavor::MultiThread);
+        let chunks = if multi_thread {
+            tokio::task::block_in_place(|| encode_in_place(series, &missing))
+        } else {
+            encode_in_place(series, &missing)
+        }?;
 
         let mut tx = self.pool.begin().await?;
         let done = sqlx::query(sqlf!(

@@ -189,9 +189,50 @@ fn decode_rows(rows: Vec<ChunkRow>) -> Result<Vec<(String, i64, Vec<f64>)>, Stor
         .collect()
 }
 
-/// Encodes the given chunks, every channel.
-pub(super) fn encode_chunks(chunks: Vec<SeriesChunk>) -> Vec<EncodedChunk> {
-    chunks.iter().flat_map(encode_chunk).collect()
+/// Encodes chunks `indices` of `series` where they lie, every channel, without copying them
+/// out (a whole run is 5.76 MB: copying it was a fifth of persisting it): half on the calling
+/// thread, half on a scoped one.
+pub(super) fn encode_in_place(
+    series: &crate::rig::series::Series,
+    indices: &[usize],
+) -> Result<Vec<EncodedChunk>, StoreError> {
+    let columns: Vec<&[f64]> = CHANNELS
+        .iter()
+        .map(|c| series.channel(c).unwrap_or(&[]))
+        .collect();
+    fn chunk_of(column: &[f64], first: usize) -> &[f64] {
+        let end = (first + CHUNK_SAMPLES).min(column.len());
+        &column[first.min(end)..end]
+    }
+    let encode = |part: &[usize]| -> Vec<EncodedChunk> {
+        let mut out = Vec::with_capacity(part.len() * CHANNELS.len());
+        for &index in part {
+            let first = index * CHUNK_SAMPLES;
+            let t = chunk_of(columns[0], first);
+            for (channel, column) in CHANNELS.iter().zip(&columns) {
+                // Every column of a Series has t's length; `min` only keeps this panic-free.
+                let values = chunk_of(column, first);
+                let values = &values[..values.len().min(t.len())];
+                if !values.is_empty() {
+                    out.push(encode_one(channel, index, first, values, t));
+                }
+            }
+        }
+        out
+    };
+    let (theirs, mine) = indices.split_at(indices.len() / 2);
+    if theirs.is_empty() {
+        return Ok(encode(mine));
+    }
+    std::thread::scope(|scope| {
+        let other = scope.spawn(|| encode(theirs));
+        let mine = encode(mine);
+        let mut out = other
+            .join()
+            .map_err(|_| StoreError::Corrupt("a series encoder thread panicked".into()))?;
+        out.extend(mine);
+        Ok(out)
+    })
 }
 
 /// Every channel of one chunk recorded during a run.
