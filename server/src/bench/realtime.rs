@@ -23,8 +23,31 @@ pub fn realtime_spec(rate_hz: u32, duration_s: f64) -> CampaignSpec {
     spec
 }
 
-/// Jitter (us, sorted) of a loop that only waits for its deadlines: sleep to 200 us before, then
-/// spin, as the real-time loop does, on a thread with the same scheduling (SCHED_FIFO, memory
+/// Time the hypervisor has taken from `cpu` since boot ("steal", /proc/stat), in ms; `None` off
+/// Linux or where the kernel does not account it. USER_HZ ticks: 10 ms resolution.
+fn steal_ms(cpu: usize) -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let name = format!("cpu{cpu}");
+    let line = stat
+        .lines()
+        .find(|l| l.split_whitespace().next() == Some(name.as_str()))?;
+    // cpuN user nice system idle iowait irq softirq steal ...
+    let ticks: f64 = line.split_whitespace().nth(8)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (hz > 0).then(|| ticks * 1e3 / hz as f64)
+}
+
+/// The CPU the real-time loop is pinned to (the last one), as `rig::realtime` picks it.
+fn loop_cpu() -> Option<usize> {
+    std::thread::available_parallelism()
+        .ok()
+        .map(|n| n.get() - 1)
+        .filter(|&c| c > 0)
+}
+
+/// Jitter (us, sorted) of a loop that only waits for its deadlines: sleep until the spin window
+/// before (200 us, a quarter period at high rates), then spin, as the real-time loop does, on a thread with the same scheduling (SCHED_FIFO, memory
 /// locked, pinned to the last core, where permitted).
 fn bare_timer(rate_hz: u32, duration: Duration) -> Vec<f64> {
     let cpu = std::thread::available_parallelism()
@@ -43,7 +66,7 @@ fn bare_timer(rate_hz: u32, duration: Duration) -> Vec<f64> {
 
 fn bare_timer_loop(rate_hz: u32, duration: Duration) -> Vec<f64> {
     let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
-    let spin = Duration::from_micros(200);
+    let spin = crate::rig::realtime::spin_window(period);
     let n = (duration.as_secs_f64() * f64::from(rate_hz)) as u32;
     let epoch = Instant::now() + period;
     let mut out = Vec::with_capacity(n as usize);
@@ -85,10 +108,17 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     let mut figures = Vec::new();
     for (rate_hz, duration_s, judged) in plans {
         let label = format!("{} kHz, {duration_s} s", rate_hz / 1000);
+        // The bare timer runs as long as the run: a VM's rare long stalls are what the max and
+        // the overruns count, and a shorter baseline would see fewer of them.
+        let cpu = loop_cpu().unwrap_or(0);
         opts.say(format!("realtime: bare timer at {label}"));
-        let bare = bare_timer(rate_hz, Duration::from_secs_f64(duration_s.min(5.0)));
+        let steal_before = steal_ms(cpu);
+        let bare = bare_timer(rate_hz, Duration::from_secs_f64(duration_s));
+        let steal_bare = steal_ms(cpu).zip(steal_before).map(|(b, a)| b - a);
         opts.say(format!("realtime: pty run at {label}"));
+        let steal_before = steal_ms(cpu);
         let (t, setup) = run_pty(rate_hz, duration_s)?;
+        let steal_run = steal_ms(cpu).zip(steal_before).map(|(b, a)| b - a);
         let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
         let tgt = |f: Figure, target: Target| if judged { f.target(target) } else { f };
         let bare_label = "bare timer, us";
@@ -145,6 +175,19 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
             Figure::new(3, format!("round trip p99, {label}"), v(t.rtt_p99_us), "us"),
             Target::AtMost(100.0),
         ));
+        figures.push(
+            Figure::new(
+                3,
+                format!("CPU {cpu} stolen by the hypervisor, {label}"),
+                steal_run.unwrap_or(f64::NAN),
+                "ms",
+            )
+            .vs("during the bare timer, ms", steal_bare.unwrap_or(f64::NAN))
+            .note(
+                "/proc/stat steal of the loop's CPU over the run (10 ms ticks): time the VM was \
+                 not running this vCPU at all, which no code in the loop can win back",
+            ),
+        );
     }
     Ok(figures)
 }

@@ -19,8 +19,21 @@ use super::timing::LatencyHistogram;
 use std::time::{Duration, Instant};
 use wiprig_protocol::{ActuatorFrame, Command, Fault, Message, StatusFlags};
 
-/// How long before a deadline the loop stops sleeping and spins.
+/// How long before a deadline the loop stops sleeping and spins (at most; see [`spin_window`]).
 const SPIN_WINDOW: Duration = Duration::from_micros(200);
+
+/// The spin window at `period`: [`SPIN_WINDOW`], but never more than a quarter of the period.
+///
+/// Linux throttles SCHED_FIFO threads that stay runnable for more than
+/// `kernel.sched_rt_runtime_us` of every `sched_rt_period_us` (950 ms of 1 s by default): a
+/// loop that spins through whole periods is stopped for 50 ms every second. At 10 kHz a 200 us
+/// window is longer than the period, so the loop never slept, and that throttling was the 38 ms
+/// p99 and 50 ms max jitter the bench measured there (the bare timer showed the same). With a
+/// quarter-period window and the reply spin bounded to half a period, the loop is busy at most
+/// ~75 % of the time at any rate.
+pub(crate) fn spin_window(period: Duration) -> Duration {
+    SPIN_WINDOW.min(period / 4)
+}
 /// Send times kept for round-trip matching: replies older than this many frames are "late"
 /// without an RTT (at 10 kHz, 0.4 s).
 const SEND_RING: usize = 4096;
@@ -83,14 +96,18 @@ pub(crate) fn release_realtime(setup: &RealtimeSetup) {
 /// Sleeps in short slices until just before `deadline`, calling `between` after each slice (the
 /// loop drains replies there, so a reply's arrival time is known to ~a slice, not to a
 /// period), then spins to the deadline.
-fn wait_until<E>(deadline: Instant, mut between: impl FnMut() -> Result<(), E>) -> Result<(), E> {
+fn wait_until<E>(
+    deadline: Instant,
+    spin: Duration,
+    mut between: impl FnMut() -> Result<(), E>,
+) -> Result<(), E> {
     loop {
         let now = Instant::now();
-        if now + SPIN_WINDOW >= deadline {
+        if now + spin >= deadline {
             break;
         }
         between()?;
-        let left = deadline.saturating_duration_since(Instant::now() + SPIN_WINDOW);
+        let left = deadline.saturating_duration_since(Instant::now() + spin);
         std::thread::sleep(left.min(DRAIN_SLICE));
     }
     while Instant::now() < deadline {
@@ -206,6 +223,11 @@ fn run_loop(
     let mut tx = Tx { link, seq: 0 };
     let firmware = bench.start_dut(spec, &mut tx)?;
     let period = Duration::from_secs_f64(bench.dt);
+    let spin = spin_window(period);
+    let setup = RealtimeSetup {
+        spin_window_us: spin.as_micros() as u64,
+        ..setup
+    };
     let mut timing = TimingMetrics::default();
     let mut jitter = LatencyHistogram::new();
     let mut replies = Replies::new();
@@ -229,7 +251,7 @@ fn run_loop(
             };
             break;
         }
-        let waited = wait_until(deadline, || {
+        let waited = wait_until(deadline, spin, || {
             drain(
                 tx.link,
                 &mut replies,
@@ -300,8 +322,8 @@ fn run_loop(
                 // A healthy DUT answers within tens of microseconds: poll for it without
                 // sleeping for a short while, so its arrival is timed to the microsecond (the
                 // sleep slices below would round it up to ~50-100 us) and the command is held
-                // as early as possible. Bounded well inside the period.
-                let until = (Instant::now() + REPLY_SPIN).min(deadline + period - SPIN_WINDOW);
+                // as early as possible. Bounded to half the period (see `spin_window`).
+                let until = (Instant::now() + REPLY_SPIN).min(deadline + period / 2);
                 while replies.answered_seq != Some(seq) && Instant::now() < until {
                     if let Err(e) = drain(
                         tx.link,
@@ -394,4 +416,29 @@ fn drain(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_loop_sleeps_part_of_every_period_at_any_rate() {
+        assert_eq!(
+            spin_window(Duration::from_millis(1)),
+            Duration::from_micros(200)
+        );
+        assert_eq!(
+            spin_window(Duration::from_micros(100)),
+            Duration::from_micros(25)
+        );
+        // Spinning for the reply (at most half a period) plus spinning to the deadline stays
+        // under the kernel's default real-time budget of 95 %, or the loop gets throttled for
+        // 50 ms every second.
+        for rate_hz in [100u32, 1000, 2000, 5000, 10_000, 20_000] {
+            let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
+            let busy = (period / 2 + spin_window(period)).as_secs_f64() / period.as_secs_f64();
+            assert!(busy <= 0.75 + 1e-9, "{rate_hz} Hz: busy {busy}");
+        }
+    }
 }
