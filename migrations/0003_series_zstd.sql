@@ -2,8 +2,11 @@
 --   'f64le+xor+shuffle+zstd'   the 8 byte planes of 'f64le+xor+shuffle+zrle' (each value's bits
 --                              XOR the previous value's, octets transposed) as one zstd frame
 --                              (RFC 8878, content size in the frame header, no checksum);
---   'f64le+xor2+shuffle+zstd'  the same with the linear extrapolation 2 x[k-1] - x[k-2] as the
---                              predictor, exactly as in 'f64le+xor2+shuffle+zrle';
+--   'f64le+delta2+shuffle+zstd'
+--                              the same container, but each value's bit pattern as u64 minus
+--                              2 a - b (wrapping, over the two patterns before; the previous one
+--                              for the second sample, 0 for the first), zigzag coded: the
+--                              integer-domain second difference (smooth signals);
 --   'f64le+scaled+delta+shuffle+zstd'
 --                              every value is q / scale for an integer q (checked bit for bit at
 --                              encoding): the scale as f64 LE, then one zstd frame of the byte
@@ -26,7 +29,7 @@ CREATE TABLE series_chunks_new (
     encoding     TEXT    NOT NULL
                  CHECK (encoding IN ('f64le', 'f64le+deflate', 'f64le+xor+shuffle+deflate',
                                      'f64le+xor+shuffle+zrle', 'f64le+xor2+shuffle+zrle',
-                                     'f64le+xor+shuffle+zstd', 'f64le+xor2+shuffle+zstd',
+                                     'f64le+xor+shuffle+zstd', 'f64le+delta2+shuffle+zstd',
                                      'f64le+scaled+delta+shuffle+zstd')),
     data         BLOB    NOT NULL,
     PRIMARY KEY (run_id, channel, chunk_index)
