@@ -357,9 +357,25 @@ mod tests {
         v.iter().map(|x| x.to_bits()).collect()
     }
 
+    /// Extremes the extrapolation overflows on, signed zeros, NaN payloads.
+    pub(super) const EDGE: [f64; 12] = [
+        f64::MAX,
+        -f64::MAX,
+        f64::MAX,
+        0.0,
+        -0.0,
+        f64::from_bits(0x7ff8_dead_beef_0001),
+        1.0,
+        -f64::INFINITY,
+        3.0,
+        5.0,
+        7.0,
+        f64::MIN_POSITIVE / 3.0,
+    ];
+
     /// A smooth signal plus 24 bits of noise in its mantissa (what the sensor-noise channels
     /// look like).
-    fn noisy(n: usize) -> Vec<f64> {
+    pub(super) fn noisy(n: usize) -> Vec<f64> {
         let mut x = 1u64;
         (0..n)
             .map(|k| {
@@ -404,21 +420,7 @@ mod tests {
 
     #[test]
     fn both_zstd_predictors_round_trip_the_edges() {
-        // Extremes the extrapolation overflows on, signed zeros, NaN payloads.
-        let edge = [
-            f64::MAX,
-            -f64::MAX,
-            f64::MAX,
-            0.0,
-            -0.0,
-            f64::from_bits(0x7ff8_dead_beef_0001),
-            1.0,
-            -f64::INFINITY,
-            3.0,
-            5.0,
-            7.0,
-            f64::MIN_POSITIVE / 3.0,
-        ];
+        let edge = EDGE;
         for (encoding, shuffled) in [
             (XOR_SHUFFLE_ZSTD, xor_shuffle::<false>(&edge)),
             (DELTA2_SHUFFLE_ZSTD, {

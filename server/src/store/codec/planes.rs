@@ -194,6 +194,7 @@ fn unzrle(data: &[u8], expect: usize) -> Result<Vec<u8>, StoreError> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::tests::{EDGE, noisy};
     use super::super::{XOR2_SHUFFLE_ZRLE, decode, xor_shuffle};
     use super::*;
 
@@ -223,30 +224,9 @@ mod tests {
     #[test]
     fn rows_of_both_predictors_still_decode() {
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let mut x = 1u64;
-        // Smooth, noisy (its middle planes take the deflate mode) and edge values.
-        let noisy: Vec<f64> = (0..8192)
-            .map(|k| {
-                x = x
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (f64::from(k) * 1e-3).sin() + ((x >> 40) as f64) * 1e-9
-            })
-            .collect();
-        let edge = [
-            f64::MAX,
-            -f64::MAX,
-            f64::MAX,
-            0.0,
-            -0.0,
-            f64::from_bits(0x7ff8_dead_beef_0001),
-            1.0,
-            -f64::INFINITY,
-            3.0,
-            5.0,
-            7.0,
-            f64::MIN_POSITIVE / 3.0,
-        ];
+        // Noisy (its middle planes take the deflate mode) and edge values.
+        let noisy = noisy(8192);
+        let edge = EDGE;
         for v in [&noisy[..], &edge[..]] {
             let prev = pack_planes(&xor_shuffle::<false>(v), v.len());
             let linear = pack_planes(&xor_shuffle::<true>(v), v.len());
