@@ -43,7 +43,9 @@ fn integers_of(values: &[f64], out: &mut Vec<i64>) -> Option<f64> {
 /// Encoded data (scale, then the zstd frame of the zigzag first differences' byte planes), or
 /// `None` when the values are not all integers over one scale.
 pub(super) fn encode(values: &[f64]) -> Option<Vec<u8>> {
-    let mut q = Vec::with_capacity(values.len());
+    // Not sized up front: most channels are floats and fail on their first value, and this
+    // runs for every channel of every chunk.
+    let mut q = Vec::new();
     let scale = integers_of(values, &mut q)?;
     let n = q.len();
     SHUFFLED.with(|buf| {
