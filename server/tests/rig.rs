@@ -252,6 +252,35 @@ fn a_realtime_run_on_the_pty_link_completes_and_reports_its_timing() {
     // The firmware process the rig started was asked for SCHED_FIFO too; whether it got it
     // depends on the privileges here, but the rig always tries, and says so, for a pty DUT.
     assert!(setup.dut_sched_fifo.is_some(), "{setup:?}");
+    // Where the PM QoS device can be written, the run held idle CPUs at wake-up latency 0.
+    let pm_qos_writable = std::fs::File::options()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .is_ok();
+    assert_eq!(
+        setup.cpu_latency_us,
+        pm_qos_writable.then_some(0),
+        "{setup:?}"
+    );
     // Most frames are answered; a noisy host may lose a few at the very end.
     assert!(t.frames_lost < 30, "{} frames lost", t.frames_lost);
+}
+
+/// `timing.idle_poll` is on unless the spec says otherwise; off, the run asks for no PM QoS
+/// limit and records that it held none.
+#[test]
+fn a_realtime_run_without_idle_polling_records_no_latency_limit() {
+    let spec: wiprig_server::rig::spec::CampaignSpec = serde_json::from_str(
+        r#"{"name": "x", "timing": {"mode": "realtime"}, "scenarios": [{"name": "s", "duration_s": 1}]}"#,
+    )
+    .unwrap();
+    assert!(spec.timing.idle_poll, "on by default");
+    let mut spec = short_hfmc_on(LinkKind::InProcess);
+    spec.timing.mode = wiprig_server::rig::spec::TimingMode::Realtime;
+    spec.timing.idle_poll = false;
+    spec.scenarios[0].duration_s = 0.5;
+    let r = run_scenario(&spec, 0).unwrap();
+    assert!(matches!(r.end, RunEnd::Completed), "{:?}", r.end);
+    let setup = r.realtime.expect("the run records the scheduling it got");
+    assert_eq!(setup.cpu_latency_us, None, "{setup:?}");
 }

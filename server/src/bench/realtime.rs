@@ -47,17 +47,18 @@ fn loop_cpu() -> Option<usize> {
 }
 
 /// Jitter (us, sorted) of a loop that only waits for its deadlines: sleep until the spin window
-/// before (200 us, a quarter period at high rates), then spin, as the real-time loop does, on a thread with the same scheduling (SCHED_FIFO, memory
-/// locked, pinned to the last core, where permitted).
+/// before (200 us, a quarter period at high rates), then spin, as the real-time loop does, on a
+/// thread with the same scheduling (SCHED_FIFO, memory locked, pinned to the last core, idle
+/// CPUs polling, where permitted).
 fn bare_timer(rate_hz: u32, duration: Duration) -> Vec<f64> {
     let cpu = std::thread::available_parallelism()
         .ok()
         .map(|n| n.get() - 1)
         .filter(|&c| c > 0);
     std::thread::spawn(move || {
-        let setup = crate::rig::realtime::claim_realtime(cpu);
+        let claim = crate::rig::realtime::claim_realtime(cpu, true);
         let out = bare_timer_loop(rate_hz, duration);
-        crate::rig::realtime::release_realtime(&setup);
+        crate::rig::realtime::release_realtime(claim);
         out
     })
     .join()
@@ -86,14 +87,20 @@ fn bare_timer_loop(rate_hz: u32, duration: Duration) -> Vec<f64> {
 }
 
 /// Runs the real-time pty run; its timing figures and what scheduling it got.
-pub fn run_pty(rate_hz: u32, duration_s: f64) -> anyhow::Result<(TimingMetrics, String)> {
-    let spec = realtime_spec(rate_hz, duration_s);
+pub fn run_pty(
+    rate_hz: u32,
+    duration_s: f64,
+    idle_poll: bool,
+) -> anyhow::Result<(TimingMetrics, String)> {
+    let mut spec = realtime_spec(rate_hz, duration_s);
+    spec.timing.idle_poll = idle_poll;
     let result = campaign::run_scenario(&spec, 0)
         .with_context(|| format!("real-time pty run at {rate_hz} Hz"))?;
     let setup = result.realtime.map_or("?".into(), |s| {
         format!(
-            "SCHED_FIFO {}, memory locked {}, cpu {:?}, firmware process SCHED_FIFO {:?}",
-            s.sched_fifo, s.memory_locked, s.cpu, s.dut_sched_fifo
+            "SCHED_FIFO {}, memory locked {}, cpu {:?}, firmware process SCHED_FIFO {:?}, \
+             CPU wake-up latency limit {:?} us",
+            s.sched_fifo, s.memory_locked, s.cpu, s.dut_sched_fifo, s.cpu_latency_us
         )
     });
     Ok((result.timing, setup))
@@ -117,8 +124,20 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         let steal_bare = steal_ms(cpu).zip(steal_before).map(|(b, a)| b - a);
         opts.say(format!("realtime: pty run at {label}"));
         let steal_before = steal_ms(cpu);
-        let (t, setup) = run_pty(rate_hz, duration_s)?;
+        let (t, setup) = run_pty(rate_hz, duration_s, true)?;
         let steal_run = steal_ms(cpu).zip(steal_before).map(|(b, a)| b - a);
+        // The round trip's baseline: the same run with idle CPUs free to halt (no PM QoS
+        // request), a third as long; only at the judged rate, where idle gaps are long.
+        let halting = if judged {
+            let seconds = duration_s / 3.0;
+            opts.say(format!(
+                "realtime: pty run at {} kHz, {seconds:.1} s, idle CPUs halting",
+                rate_hz / 1000
+            ));
+            Some((run_pty(rate_hz, seconds, false)?.0, seconds))
+        } else {
+            None
+        };
         let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
         let tgt = |f: Figure, target: Target| if judged { f.target(target) } else { f };
         let bare_label = "bare timer, us";
@@ -165,14 +184,21 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
                 )),
             Target::AtMost(0.0),
         ));
-        figures.push(Figure::new(
-            3,
-            format!("round trip p50, {label}"),
-            v(t.rtt_p50_us),
-            "us",
+        let halting_vs = |f: Figure, pick: fn(&TimingMetrics) -> Option<f64>| match &halting {
+            Some((h, seconds)) => {
+                f.vs(format!("idle CPUs halting, {seconds:.0} s, us"), v(pick(h)))
+            }
+            None => f,
+        };
+        figures.push(halting_vs(
+            Figure::new(3, format!("round trip p50, {label}"), v(t.rtt_p50_us), "us"),
+            |h| h.rtt_p50_us,
         ));
         figures.push(tgt(
-            Figure::new(3, format!("round trip p99, {label}"), v(t.rtt_p99_us), "us"),
+            halting_vs(
+                Figure::new(3, format!("round trip p99, {label}"), v(t.rtt_p99_us), "us"),
+                |h| h.rtt_p99_us,
+            ),
             Target::AtMost(100.0),
         ));
         figures.push(

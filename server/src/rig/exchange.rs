@@ -102,6 +102,10 @@ pub struct RealtimeSetup {
     /// Whether the DUT process the rig started got SCHED_FIFO too (on the other core); `None`
     /// when the DUT is no local process (serial hardware).
     pub dut_sched_fifo: Option<bool>,
+    /// The CPU wake-up latency limit (PM QoS, us) held during the run: 0 means idle CPUs polled
+    /// instead of halting; `None` when not asked (`timing.idle_poll` false) or refused (see
+    /// `rig::cpu_latency`).
+    pub cpu_latency_us: Option<u32>,
 }
 
 /// A rig-side frame counter: the header seq of everything the rig sends.

@@ -2,6 +2,7 @@
 //! presets. Usable without the HTTP server (`wiprig run`).
 
 pub mod campaign;
+mod cpu_latency;
 pub mod criteria;
 mod exchange;
 pub mod faults;

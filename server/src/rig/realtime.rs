@@ -8,6 +8,7 @@
 //! millisecond late on a loaded VM). Never the async runtime's timer. Where permitted the thread
 //! asks for SCHED_FIFO, locks its memory and pins itself to a core; the run records what it got.
 
+use super::cpu_latency::CpuLatencyRequest;
 use super::exchange::{
     Bench, MAX_CALIBRATION_S, Outcome, RealtimeSetup, Recorder, RigError, RunEnd, RunResult, Tx,
 };
@@ -45,8 +46,16 @@ const REPLY_SPIN: Duration = Duration::from_micros(150);
 /// The SCHED_FIFO priority of the real-time loop (a local DUT process gets one less).
 pub(crate) const RT_PRIORITY: libc::c_int = 50;
 
-/// Asks the OS for real-time treatment of the calling thread; records what was granted.
-pub(crate) fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
+/// What [`claim_realtime`] took: the record of it, and the PM QoS request that lasts until
+/// [`release_realtime`].
+pub(crate) struct RealtimeClaim {
+    pub(crate) setup: RealtimeSetup,
+    _cpu_latency: Option<CpuLatencyRequest>,
+}
+
+/// Asks the OS for real-time treatment of the calling thread (and for idle CPUs that poll rather
+/// than halt, see [`CpuLatencyRequest`]); records what was granted.
+pub(crate) fn claim_realtime(cpu: Option<usize>, idle_poll: bool) -> RealtimeClaim {
     // SAFETY: plain syscalls on the calling thread with initialized arguments.
     let sched_fifo = unsafe {
         let param = libc::sched_param {
@@ -70,17 +79,24 @@ pub(crate) fn claim_realtime(cpu: Option<usize>) -> RealtimeSetup {
             libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
         }
     });
-    RealtimeSetup {
-        sched_fifo,
-        memory_locked,
-        cpu: pinned,
-        spin_window_us: SPIN_WINDOW.as_micros() as u64,
-        dut_sched_fifo: None,
+    let cpu_latency = idle_poll.then(|| CpuLatencyRequest::hold(0)).flatten();
+    RealtimeClaim {
+        setup: RealtimeSetup {
+            sched_fifo,
+            memory_locked,
+            cpu: pinned,
+            spin_window_us: SPIN_WINDOW.as_micros() as u64,
+            dut_sched_fifo: None,
+            cpu_latency_us: cpu_latency.as_ref().map(|r| r.limit_us),
+        },
+        _cpu_latency: cpu_latency,
     }
 }
 
-/// Gives up what [`claim_realtime`] took, so the thread that ran the loop is ordinary again.
-pub(crate) fn release_realtime(setup: &RealtimeSetup) {
+/// Gives up what [`claim_realtime`] took, so the thread that ran the loop is ordinary again (the
+/// PM QoS request ends as `claim` drops).
+pub(crate) fn release_realtime(claim: RealtimeClaim) {
+    let setup = &claim.setup;
     // SAFETY: plain syscalls on the calling thread.
     unsafe {
         if setup.sched_fifo {
@@ -136,12 +152,10 @@ pub fn run(
         std::thread::Builder::new()
             .name("wiprig-rt".into())
             .spawn_scoped(scope, move || {
-                let setup = RealtimeSetup {
-                    dut_sched_fifo,
-                    ..claim_realtime(cpu)
-                };
-                let result = run_loop(spec, index, link, setup, tap);
-                release_realtime(&setup);
+                let mut claim = claim_realtime(cpu, spec.timing.idle_poll);
+                claim.setup.dut_sched_fifo = dut_sched_fifo;
+                let result = run_loop(spec, index, link, claim.setup, tap);
+                release_realtime(claim);
                 result
             })
             .map_err(|e| RigError::Link(super::link::LinkError::Io(e)))?

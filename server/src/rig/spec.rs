@@ -44,6 +44,10 @@ pub struct TimingSpec {
     pub rate_hz: u32,
     /// Lockstep: how long to wait for the reply to a frame before counting it lost.
     pub reply_timeout_ms: u32,
+    /// Real time: keep idle CPUs polling instead of halting while the run lasts (a PM QoS
+    /// wake-up latency request of 0, as `cyclictest` makes; costs power, cuts the wake-up
+    /// latency of the loop and of the PTY path). Recorded in the run's real-time setup.
+    pub idle_poll: bool,
 }
 
 impl Default for TimingSpec {
@@ -52,6 +56,7 @@ impl Default for TimingSpec {
             mode: TimingMode::Lockstep,
             rate_hz: 1000,
             reply_timeout_ms: 1000,
+            idle_poll: true,
         }
     }
 }
