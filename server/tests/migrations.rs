@@ -2,34 +2,14 @@
 //! bit: the series chunks of migration 0002's era survive 0003's table rebuild, and the store then
 //! writes the new encodings next to them.
 
+mod common;
+
+use common::TempDir;
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePoolOptions};
 use std::io::Write;
 use std::path::PathBuf;
 use std::str::FromStr;
 use wiprig_server::store::Store;
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> Self {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_nanos();
-        let dir = std::env::temp_dir().join(format!(
-            "wiprig-migrations-{name}-{}-{nanos}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()

@@ -1,6 +1,8 @@
 //! The campaign store against a real SQLite file: a real campaign stored and read back bit for
 //! bit, windowed series reads, the size of a 60 s run, reopening, crash recovery, cascades.
 
+mod common;
+
 use std::path::PathBuf;
 use std::time::Instant;
 use wiprig_server::rig::campaign::{PlannedResult, run_campaign};
@@ -15,34 +17,21 @@ use wiprig_server::store::{
     metric_values,
 };
 
-/// A unique SQLite file in the temp dir, removed (with its WAL and SHM) on drop.
-struct TempDb(PathBuf);
+/// A unique SQLite file in its own temp dir, removed (with its WAL and SHM) on drop.
+struct TempDb {
+    _dir: common::TempDir,
+    path: PathBuf,
+}
 
 impl TempDb {
     fn new(name: &str) -> Self {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_nanos();
-        let path = std::env::temp_dir().join(format!(
-            "wiprig-store-{name}-{}-{nanos}.sqlite",
-            std::process::id()
-        ));
-        TempDb(path)
+        let dir = common::TempDir::new(&format!("store-{name}"));
+        let path = dir.0.join("wiprig.sqlite");
+        TempDb { _dir: dir, path }
     }
 
     fn path(&self) -> &str {
-        self.0.to_str().unwrap()
-    }
-}
-
-impl Drop for TempDb {
-    fn drop(&mut self) {
-        for suffix in ["", "-wal", "-shm"] {
-            let mut p = self.0.clone().into_os_string();
-            p.push(suffix);
-            let _ = std::fs::remove_file(p);
-        }
+        self.path.to_str().unwrap()
     }
 }
 
@@ -516,5 +505,56 @@ async fn transitions_errors_and_cascading_delete() {
     assert_eq!(count("runs").await, 2, "the other campaign's runs stay");
     assert!(not_found(&store.delete_campaign(cid).await.unwrap_err()));
     store.integrity_check().await.unwrap();
+    store.close().await;
+}
+
+/// More chunk rows and more verdicts than one multi-row INSERT takes (128 rows each) still
+/// round-trip exactly; and after the background checkpoint the database file itself, not only
+/// the WAL, holds the series.
+#[tokio::test]
+async fn a_run_larger_than_one_insert_batch_round_trips_and_is_checkpointed() {
+    use wiprig_server::rig::series::{Row, Series};
+    use wiprig_server::store::CHUNK_SAMPLES;
+    let db = TempDb::new("batches");
+    let spec = short_paper_b(0.5);
+    let mut results = run_campaign(&spec, 1, |_, _, _| {});
+    results.truncate(1);
+    let r = results[0].1.as_mut().unwrap();
+    // 11 full chunks and a partial one per channel: 12 x 12 = 144 chunk rows.
+    let n = 11 * CHUNK_SAMPLES + 5;
+    let short = r.series.columns().to_vec();
+    let mut long = Series::with_capacity(n);
+    for k in 0..n {
+        let mut row = Row(std::array::from_fn(|c| short[c][k % short[c].len()]));
+        row.0[0] = k as f64 * 1e-3; // t, rising
+        long.push(&row);
+    }
+    r.series = long;
+    let first = r.criteria[0].clone();
+    r.criteria = (0..200)
+        .map(|i| {
+            let mut v = first.clone();
+            v.message = format!("copy {i}");
+            v
+        })
+        .collect();
+
+    let store = Store::open(db.path()).await.unwrap();
+    let (_, ids) = store_campaign(&store, &spec, &results).await;
+    assert_run_matches(&store, ids[0], results[0].1.as_ref().unwrap()).await;
+    let stored: i64 = sqlx::query_scalar("SELECT count(*) FROM series_chunks WHERE run_id = ?1")
+        .bind(ids[0])
+        .fetch_one(store.pool())
+        .await
+        .unwrap();
+    assert_eq!(stored, 12 * 12);
+
+    store.wait_for_checkpoint().await;
+    let bytes = store.series_bytes(ids[0]).await.unwrap();
+    let file = std::fs::metadata(db.path()).unwrap().len();
+    assert!(
+        file > bytes,
+        "database file {file} B, series {bytes} B: not checkpointed"
+    );
     store.close().await;
 }

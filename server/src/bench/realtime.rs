@@ -8,6 +8,7 @@ use super::{Figure, Options, Target, quantile};
 use crate::rig::campaign;
 use crate::rig::link::LinkKind;
 use crate::rig::metrics::TimingMetrics;
+use crate::rig::realtime::loop_cpu;
 use crate::rig::spec::{CampaignSpec, TimingMode};
 use anyhow::Context;
 use std::time::{Duration, Instant};
@@ -38,25 +39,15 @@ fn steal_ms(cpu: usize) -> Option<f64> {
     (hz > 0).then(|| ticks * 1e3 / hz as f64)
 }
 
-/// The CPU the real-time loop is pinned to (the last one), as `rig::realtime` picks it.
-fn loop_cpu() -> Option<usize> {
-    std::thread::available_parallelism()
-        .ok()
-        .map(|n| n.get() - 1)
-        .filter(|&c| c > 0)
-}
-
 /// Jitter (us, sorted) of a loop that only waits for its deadlines: sleep until the spin window
 /// before (200 us, a quarter period at high rates), then spin, as the real-time loop does, on a
 /// thread with the same scheduling (SCHED_FIFO, memory locked, pinned to the last core, idle
 /// CPUs polling, where permitted).
 fn bare_timer(rate_hz: u32, duration: Duration) -> Vec<f64> {
-    let cpu = std::thread::available_parallelism()
-        .ok()
-        .map(|n| n.get() - 1)
-        .filter(|&c| c > 0);
+    let cpu = loop_cpu();
+    let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
     std::thread::spawn(move || {
-        let claim = crate::rig::realtime::claim_realtime(cpu, true);
+        let claim = crate::rig::realtime::claim_realtime(cpu, true, period);
         let out = bare_timer_loop(rate_hz, duration);
         crate::rig::realtime::release_realtime(claim);
         out

@@ -150,12 +150,18 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     let out = runtime.block_on(async {
         let store = Store::open(&path.to_string_lossy()).await?;
         let mut persist_ms = Vec::with_capacity(reps);
+        let mut checkpoint_ms = Vec::with_capacity(reps);
         let mut last = None;
         for _ in 0..reps {
             let id = new_run(&store, &spec).await?;
             let start = Instant::now();
             store.finish_run(id, &result).await?;
             persist_ms.push(start.elapsed().as_secs_f64() * 1e3);
+            // The WAL checkpoint that follows runs in the background, off the run-end path;
+            // its time is reported beside, and each persist starts from a settled WAL.
+            let start = Instant::now();
+            store.wait_for_checkpoint().await;
+            checkpoint_ms.push(start.elapsed().as_secs_f64() * 1e3);
             last = Some(id);
         }
         let id = last.expect("reps > 0");
@@ -208,7 +214,11 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         server.stop().await;
         store.close().await;
         anyhow::Ok((
-            (median(persist_ms), median(streamed_ms)),
+            (
+                median(persist_ms),
+                median(streamed_ms),
+                median(checkpoint_ms),
+            ),
             bytes,
             median(legacy_ms),
             legacy_bytes,
@@ -218,7 +228,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     });
     super::remove_db(&path);
     let (
-        (persist_ms, streamed_ms),
+        (persist_ms, streamed_ms, checkpoint_ms),
         bytes,
         legacy_ms,
         legacy_bytes,
@@ -232,7 +242,9 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
             .vs_faster("old codec: encode + inserts, ms", legacy_ms)
             .target(Target::AtMost(20.0))
             .note(format!(
-                "Store::finish_run, {samples} samples x 12 channels ({:.2} MB raw), SQLite WAL on {}",
+                "Store::finish_run, {samples} samples x 12 channels ({:.2} MB raw), SQLite WAL on {}; \
+                 then a background WAL checkpoint of {checkpoint_ms:.1} ms (median), off the \
+                 run-end path",
                 mb(samples as u64 * 96),
                 std::env::temp_dir().display()
             )),

@@ -46,6 +46,15 @@ const REPLY_SPIN: Duration = Duration::from_micros(150);
 /// The SCHED_FIFO priority of the real-time loop (a local DUT process gets one less).
 pub(crate) const RT_PRIORITY: libc::c_int = 50;
 
+/// The core the loop is pinned to: the last one (on a 2-core machine the first one keeps the OS,
+/// the firmware and the HTTP side); `None` on a single core.
+pub(crate) fn loop_cpu() -> Option<usize> {
+    std::thread::available_parallelism()
+        .ok()
+        .map(|n| n.get() - 1)
+        .filter(|&c| c > 0)
+}
+
 /// What [`claim_realtime`] took: the record of it, and the PM QoS request that lasts until
 /// [`release_realtime`].
 pub(crate) struct RealtimeClaim {
@@ -54,8 +63,13 @@ pub(crate) struct RealtimeClaim {
 }
 
 /// Asks the OS for real-time treatment of the calling thread (and for idle CPUs that poll rather
-/// than halt, see [`CpuLatencyRequest`]); records what was granted.
-pub(crate) fn claim_realtime(cpu: Option<usize>, idle_poll: bool) -> RealtimeClaim {
+/// than halt, see [`CpuLatencyRequest`]); records what was granted, and the spin window the loop
+/// will use at `period`.
+pub(crate) fn claim_realtime(
+    cpu: Option<usize>,
+    idle_poll: bool,
+    period: Duration,
+) -> RealtimeClaim {
     // SAFETY: plain syscalls on the calling thread with initialized arguments.
     let sched_fifo = unsafe {
         let param = libc::sched_param {
@@ -85,7 +99,7 @@ pub(crate) fn claim_realtime(cpu: Option<usize>, idle_poll: bool) -> RealtimeCla
             sched_fifo,
             memory_locked,
             cpu: pinned,
-            spin_window_us: SPIN_WINDOW.as_micros() as u64,
+            spin_window_us: spin_window(period).as_micros() as u64,
             dut_sched_fifo: None,
             cpu_latency_us: cpu_latency.as_ref().map(|r| r.limit_us),
         },
@@ -140,19 +154,15 @@ pub fn run(
     link: &mut dyn Link,
     tap: RunTap,
 ) -> Result<RunResult, RigError> {
-    // The last core: on a 2-core machine the first one keeps the OS, the firmware and the HTTP
-    // side.
-    let cpu = std::thread::available_parallelism()
-        .ok()
-        .map(|n| n.get() - 1)
-        .filter(|&c| c > 0);
+    let cpu = loop_cpu();
     // A firmware process the rig started goes on the first core, away from the loop's.
     let dut_sched_fifo = link.raise_dut_priority(cpu.map(|_| 0));
     std::thread::scope(|scope| {
         std::thread::Builder::new()
             .name("wiprig-rt".into())
             .spawn_scoped(scope, move || {
-                let mut claim = claim_realtime(cpu, spec.timing.idle_poll);
+                let period = Duration::from_secs_f64(1.0 / f64::from(spec.timing.rate_hz));
+                let mut claim = claim_realtime(cpu, spec.timing.idle_poll, period);
                 claim.setup.dut_sched_fifo = dut_sched_fifo;
                 let result = run_loop(spec, index, link, claim.setup, tap);
                 release_realtime(claim);
@@ -238,10 +248,7 @@ fn run_loop(
     let firmware = bench.start_dut(spec, &mut tx)?;
     let period = Duration::from_secs_f64(bench.dt);
     let spin = spin_window(period);
-    let setup = RealtimeSetup {
-        spin_window_us: spin.as_micros() as u64,
-        ..setup
-    };
+    debug_assert_eq!(setup.spin_window_us, spin.as_micros() as u64);
     let mut timing = TimingMetrics::default();
     let mut jitter = LatencyHistogram::new();
     let mut replies = Replies::new();

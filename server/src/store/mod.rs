@@ -76,7 +76,16 @@ const CAMPAIGN_FILTER: &str = " WHERE (?1 IS NULL OR c.status = ?1) \
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    /// Set while a background WAL checkpoint runs (at most one at a time).
+    checkpointing: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
+
+/// SQLite's own checkpoint threshold, in WAL pages: a safety net only. SQLite checkpoints inside
+/// the COMMIT that crosses it, and its default (1000 pages, 4 MB) made every third stored 60 s
+/// run pay ~17 ms for copying the WAL back into the database on its run-end path. The store
+/// checkpoints in the background after each finished run instead (see
+/// [`Store::checkpoint_in_background`]); this only bites if that falls behind.
+const WAL_AUTOCHECKPOINT_PAGES: u32 = 16_384;
 
 impl Store {
     /// Opens (creating it if missing) and migrates the store at `url_or_path`: a `sqlite:` URL
@@ -93,14 +102,51 @@ impl Store {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
             .busy_timeout(Duration::from_secs(5))
-            .foreign_keys(true);
+            .foreign_keys(true)
+            .pragma("wal_autocheckpoint", WAL_AUTOCHECKPOINT_PAGES.to_string());
         let pool = SqlitePoolOptions::new()
             // An in-memory database lives in one connection.
             .max_connections(if in_memory { 1 } else { 4 })
             .connect_with(options)
             .await?;
         sqlx::migrate!("../migrations").run(&pool).await?;
-        Ok(Store { pool })
+        Ok(Store {
+            pool,
+            checkpointing: Default::default(),
+        })
+    }
+
+    /// Copies the WAL back into the database file on a task of its own (a PASSIVE checkpoint:
+    /// it never waits for readers or writers, and skips the frames a reader still needs), so
+    /// that no request or run end waits for it. One at a time; a call while one runs is a no-op.
+    fn checkpoint_in_background(&self) {
+        use std::sync::atomic::Ordering;
+        if self.checkpointing.swap(true, Ordering::AcqRel) {
+            return;
+        }
+        let (pool, flag) = (self.pool.clone(), self.checkpointing.clone());
+        tokio::spawn(async move {
+            // A failed checkpoint loses nothing (the frames stay in the WAL, and the next one
+            // or SQLite's own threshold copies them): only logged.
+            if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+                .execute(&pool)
+                .await
+            {
+                eprintln!("wiprig: background WAL checkpoint failed: {e}");
+            }
+            flag.store(false, Ordering::Release);
+        });
+    }
+
+    /// Waits until no background checkpoint runs (benchmarks time run ends from a settled WAL;
+    /// tests check the database file after one).
+    pub async fn wait_for_checkpoint(&self) {
+        while self
+            .checkpointing
+            .load(std::sync::atomic::Ordering::Acquire)
+        {
+            tokio::time::sleep(Duration::from_micros(200)).await;
+        }
     }
 
     /// The pool, for checks and for queries this module does not offer.
@@ -408,33 +454,51 @@ impl Store {
             return self.transition_checked(id, 0, status).await;
         }
 
-        for (name, value) in metric_values(&result.metrics, &result.timing) {
-            sqlx::query("INSERT INTO run_metrics (run_id, name, value) VALUES (?1, ?2, ?3)")
-                .bind(id)
-                .bind(name)
-                .bind(value)
-                .execute(&mut *tx)
-                .await?;
-        }
-        for (idx, v) in result.criteria.iter().enumerate() {
-            sqlx::query(
-                "INSERT INTO verdicts (run_id, idx, metric, op, \"limit\", value, passed, \"window\", message) \
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+        // One statement each for the metrics and the verdicts (see `series::insert_chunks` for
+        // why round trips count here).
+        let metrics = metric_values(&result.metrics, &result.timing);
+        if !metrics.is_empty() {
+            sqlx::QueryBuilder::<sqlx::Sqlite>::new(
+                "INSERT INTO run_metrics (run_id, name, value) ",
             )
-            .bind(id)
-            .bind(idx as i64)
-            .bind(&v.metric)
-            .bind(v.op.symbol())
-            .bind(v.limit)
-            .bind(v.value)
-            .bind(v.passed)
-            .bind(v.window.as_ref().map(serde_json::to_string).transpose()?)
-            .bind(&v.message)
+            .push_values(&metrics, |mut row, (name, value)| {
+                row.push_bind(id).push_bind(*name).push_bind(*value);
+            })
+            .build()
+            .execute(&mut *tx)
+            .await?;
+        }
+        let windows = result
+            .criteria
+            .iter()
+            .map(|v| v.window.as_ref().map(serde_json::to_string).transpose())
+            .collect::<Result<Vec<_>, _>>()?;
+        let verdicts: Vec<_> = result.criteria.iter().zip(windows).enumerate().collect();
+        // A spec may hold any number of criteria: batches stay far below SQLite's 32766
+        // parameters.
+        for batch in verdicts.chunks(series::ROWS_PER_INSERT) {
+            sqlx::QueryBuilder::<sqlx::Sqlite>::new(
+                "INSERT INTO verdicts (run_id, idx, metric, op, \"limit\", value, passed, \"window\", \
+                 message) ",
+            )
+            .push_values(batch, |mut row, (idx, (v, window))| {
+                row.push_bind(id)
+                    .push_bind(*idx as i64)
+                    .push_bind(v.metric.as_str())
+                    .push_bind(v.op.symbol())
+                    .push_bind(v.limit)
+                    .push_bind(v.value)
+                    .push_bind(v.passed)
+                    .push_bind(window.as_deref())
+                    .push_bind(v.message.as_str());
+            })
+            .build()
             .execute(&mut *tx)
             .await?;
         }
         series::insert_chunks(&mut tx, id, &chunks).await?;
         tx.commit().await?;
+        self.checkpoint_in_background();
         Ok(())
     }
 

@@ -268,28 +268,35 @@ fn encode_one(
     }
 }
 
-/// Inserts encoded chunks inside the caller's transaction.
+/// Rows per multi-row INSERT: 9 parameters each, far below SQLite's 32766; a whole 60 s run
+/// (12 channels x 8 chunks) goes in one statement.
+pub(super) const ROWS_PER_INSERT: usize = 128;
+
+/// Inserts encoded chunks inside the caller's transaction, many rows per statement: sqlx runs
+/// each statement on the connection's worker thread, and one round trip per chunk (96 for a
+/// 60 s run) cost 2-10 ms of thread wake-ups on a 2-vCPU VM, as much as the encoding.
 pub(super) async fn insert_chunks(
     tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
     run_id: RunId,
     chunks: &[EncodedChunk],
 ) -> Result<(), StoreError> {
-    for c in chunks {
-        sqlx::query(
+    for batch in chunks.chunks(ROWS_PER_INSERT) {
+        let mut insert = sqlx::QueryBuilder::<sqlx::Sqlite>::new(
             "INSERT INTO series_chunks (run_id, channel, chunk_index, first_sample, n_samples, \
-               t_first, t_last, encoding, data) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
-        )
-        .bind(run_id)
-        .bind(c.channel)
-        .bind(c.index as i64)
-        .bind(c.first_sample as i64)
-        .bind(c.n_samples as i64)
-        .bind(c.t_first)
-        .bind(c.t_last)
-        .bind(c.encoding)
-        .bind(&c.data)
-        .execute(&mut **tx)
-        .await?;
+               t_first, t_last, encoding, data) ",
+        );
+        insert.push_values(batch, |mut row, c| {
+            row.push_bind(run_id)
+                .push_bind(c.channel)
+                .push_bind(c.index as i64)
+                .push_bind(c.first_sample as i64)
+                .push_bind(c.n_samples as i64)
+                .push_bind(c.t_first)
+                .push_bind(c.t_last)
+                .push_bind(c.encoding)
+                .push_bind(c.data.as_slice());
+        });
+        insert.build().execute(&mut **tx).await?;
     }
     Ok(())
 }

@@ -184,6 +184,29 @@ impl Drop for Server {
     }
 }
 
+/// A fresh directory in the temp dir, unique per process, call and time; removed with all it
+/// holds (a SQLite file's WAL and SHM too) on drop.
+pub struct TempDir(pub std::path::PathBuf);
+
+impl TempDir {
+    pub fn new(name: &str) -> Self {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos();
+        let dir =
+            std::env::temp_dir().join(format!("wiprig-test-{name}-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 pub fn temp_db(name: &str) -> std::path::PathBuf {
     let path = std::env::temp_dir().join(format!("wiprig-api-{}-{name}.db", std::process::id()));
     for ext in ["", "-wal", "-shm"] {
