@@ -252,6 +252,9 @@ fn a_realtime_run_on_the_pty_link_completes_and_reports_its_timing() {
     // The firmware process the rig started was asked for SCHED_FIFO too; whether it got it
     // depends on the privileges here, but the rig always tries, and says so, for a pty DUT.
     assert!(setup.dut_sched_fifo.is_some(), "{setup:?}");
+    // With a core to spare, the process's other threads were kept off the loop's.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    assert_eq!(setup.core_isolated, cores >= 2, "{setup:?}");
     // Where the PM QoS device can be written, the run held idle CPUs at wake-up latency 0.
     let pm_qos_writable = std::fs::File::options()
         .write(true)

@@ -80,7 +80,7 @@ export async function timingView(root, [id], ctx) {
         ["Mode", `${mode} at ${rate} Hz (period ${num(period)} µs)`],
         ["Link", run.link],
         ["Real-time setup", mode === "realtime"
-          ? `SCHED_FIFO ${rt.sched_fifo ? "yes" : "no"} · memory locked ${rt.memory_locked ? "yes" : "no"} · CPU ${rt.cpu ?? "any"} · spin window ${rt.spin_window_us ?? "—"} µs${rt.dut_sched_fifo == null ? "" : ` · firmware process SCHED_FIFO ${rt.dut_sched_fifo ? "yes" : "no"}`} · idle CPUs ${rt.cpu_latency_us === 0 ? "poll (wake-up latency 0)" : rt.cpu_latency_us == null ? "may halt" : `wake within ${rt.cpu_latency_us} µs`}`
+          ? `SCHED_FIFO ${rt.sched_fifo ? "yes" : "no"} · memory locked ${rt.memory_locked ? "yes" : "no"} · CPU ${rt.cpu ?? "any"} · spin window ${rt.spin_window_us ?? "—"} µs${rt.dut_sched_fifo == null ? "" : ` · firmware process SCHED_FIFO ${rt.dut_sched_fifo ? "yes" : "no"}`} · ${rt.core_isolated ? "other threads kept off its core" : "core shared with the server's threads"} · idle CPUs ${rt.cpu_latency_us === 0 ? "poll (wake-up latency 0)" : rt.cpu_latency_us == null ? "may halt" : `wake within ${rt.cpu_latency_us} µs`}`
           : "—"],
       ]),
       h(

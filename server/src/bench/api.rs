@@ -115,13 +115,15 @@ async fn idle_load(
     tokio::task::spawn_blocking(move || h.join().expect("load thread")).await?
 }
 
-/// Submits a 1 kHz real-time pty run, loads the API while it runs; latencies and its overruns.
+/// Submits a 1 kHz real-time pty run, loads the API while it runs (unless `load` is false: the
+/// overruns' baseline); latencies and its overruns.
 async fn loaded_run(
     server: &Server,
     store: &Store,
     path: &str,
     pace: Option<Duration>,
     secs: f64,
+    load: bool,
 ) -> anyhow::Result<(Vec<f64>, f64, f64)> {
     let spec = super::realtime::realtime_spec(1000, secs);
     let body = serde_json::json!({ "spec": spec }).to_string();
@@ -146,7 +148,7 @@ async fn loaded_run(
     };
     let started = Instant::now();
     let done = Arc::new(AtomicBool::new(false));
-    let h = load(server.addr, path.to_string(), pace, done.clone());
+    let h = load.then(|| self::load(server.addr, path.to_string(), pace, done.clone()));
     loop {
         tokio::time::sleep(Duration::from_millis(50)).await;
         let run = store.get_run(run_id).await?.context("the run vanished")?;
@@ -156,7 +158,10 @@ async fn loaded_run(
     }
     let loaded_s = started.elapsed().as_secs_f64();
     done.store(true, Ordering::Relaxed);
-    let ms = tokio::task::spawn_blocking(move || h.join().expect("load thread")).await??;
+    let ms = match h {
+        Some(h) => tokio::task::spawn_blocking(move || h.join().expect("load thread")).await??,
+        None => Vec::new(),
+    };
     let run = store.get_run(run_id).await?.context("the run vanished")?;
     anyhow::ensure!(
         run.status == RunStatus::Completed,
@@ -190,6 +195,8 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         let server = Server::start(store.clone(), 2).await?;
         let path = format!("/api/runs/{id}/series?{SERIES_QUERY}");
         let mut figures = Vec::new();
+        opts.say(format!("api: a 1 kHz pty run of {run_s} s, no readers"));
+        let (_, quiet_overruns, _) = loaded_run(&server, &store, &path, None, run_s, false).await?;
         for (pace, what) in [
             (None, "closed-loop readers"),
             (Some(PACE), "readers at 1 req/s each"),
@@ -200,7 +207,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
                 "api: {READERS} {what}, during a 1 kHz pty run of {run_s} s"
             ));
             let (busy, overruns, loaded_s) =
-                loaded_run(&server, &store, &path, pace, run_s).await?;
+                loaded_run(&server, &store, &path, pace, run_s, true).await?;
             let rate = busy.len() as f64 / loaded_s;
             figures.push(
                 Figure::new(
@@ -220,6 +227,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
             );
             figures.push(
                 Figure::new(5, format!("run overruns under {what}"), overruns, "")
+                    .vs("the same run, no readers", quiet_overruns)
                     .target(Target::AtMost(0.0)),
             );
         }

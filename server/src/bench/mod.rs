@@ -11,6 +11,7 @@ mod api;
 mod http;
 mod lockstep;
 mod peer;
+mod pty_echo;
 mod realtime;
 mod report;
 mod store;

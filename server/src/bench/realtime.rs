@@ -90,8 +90,13 @@ pub fn run_pty(
     let setup = result.realtime.map_or("?".into(), |s| {
         format!(
             "SCHED_FIFO {}, memory locked {}, cpu {:?}, firmware process SCHED_FIFO {:?}, \
-             CPU wake-up latency limit {:?} us",
-            s.sched_fifo, s.memory_locked, s.cpu, s.dut_sched_fifo, s.cpu_latency_us
+             CPU wake-up latency limit {:?} us, other threads kept off the loop's core {}",
+            s.sched_fifo,
+            s.memory_locked,
+            s.cpu,
+            s.dut_sched_fifo,
+            s.cpu_latency_us,
+            s.core_isolated
         )
     });
     Ok((result.timing, setup))
@@ -117,15 +122,22 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         let steal_before = steal_ms(cpu);
         let (t, setup) = run_pty(rate_hz, duration_s, true)?;
         let steal_run = steal_ms(cpu).zip(steal_before).map(|(b, a)| b - a);
-        // The round trip's baseline: the same run with idle CPUs free to halt (no PM QoS
-        // request), a third as long; only at the judged rate, where idle gaps are long.
-        let halting = if judged {
+        // The round trip's baselines, at the judged rate only (where idle gaps are long), each
+        // a third as long as the run: the same run with idle CPUs free to halt (no PM QoS
+        // request), and the bare PTY echo (the kernel path with nothing behind it).
+        let baselines = if judged {
             let seconds = duration_s / 3.0;
             opts.say(format!(
                 "realtime: pty run at {} kHz, {seconds:.1} s, idle CPUs halting",
                 rate_hz / 1000
             ));
-            Some((run_pty(rate_hz, seconds, false)?.0, seconds))
+            let halting = run_pty(rate_hz, seconds, false)?.0;
+            opts.say(format!(
+                "realtime: bare PTY echo at {} kHz, {seconds:.1} s",
+                rate_hz / 1000
+            ));
+            let echo = super::pty_echo::measure(rate_hz, Duration::from_secs_f64(seconds))?;
+            Some((halting, echo, seconds))
         } else {
             None
         };
@@ -175,23 +187,44 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
                 )),
             Target::AtMost(0.0),
         ));
-        let halting_vs = |f: Figure, pick: fn(&TimingMetrics) -> Option<f64>| match &halting {
-            Some((h, seconds)) => {
-                f.vs(format!("idle CPUs halting, {seconds:.0} s, us"), v(pick(h)))
+        let echo_label = |seconds: f64| format!("bare PTY echo, {seconds:.0} s, us");
+        let rtt_p50 = Figure::new(3, format!("round trip p50, {label}"), v(t.rtt_p50_us), "us");
+        let rtt_p99 = Figure::new(3, format!("round trip p99, {label}"), v(t.rtt_p99_us), "us");
+        match &baselines {
+            Some((halting, echo, seconds)) => {
+                figures.push(rtt_p50.vs(echo_label(*seconds), quantile(&echo.rtt_us, 0.5)));
+                figures.push(tgt(
+                    rtt_p99
+                        .vs(echo_label(*seconds), quantile(&echo.rtt_us, 0.99))
+                        .note(format!(
+                            "the echo: the same PTY path and scheduling, no codec, controller or \
+                             rig work, spinning for the reply; {} echoes, max {:.0} us, {} lost",
+                            echo.rtt_us.len(),
+                            echo.rtt_us.last().copied().unwrap_or(f64::NAN),
+                            echo.lost
+                        )),
+                    Target::AtMost(100.0),
+                ));
+                figures.push(
+                    Figure::new(
+                        3,
+                        format!("round trip p99, idle CPUs halting, {seconds:.0} s"),
+                        v(halting.rtt_p99_us),
+                        "us",
+                    )
+                    .vs("idle CPUs polling (the run above), us", v(t.rtt_p99_us))
+                    .note(format!(
+                        "the same run without the PM QoS request (timing.idle_poll false); p50 \
+                         {:.0} us",
+                        v(halting.rtt_p50_us)
+                    )),
+                );
             }
-            None => f,
-        };
-        figures.push(halting_vs(
-            Figure::new(3, format!("round trip p50, {label}"), v(t.rtt_p50_us), "us"),
-            |h| h.rtt_p50_us,
-        ));
-        figures.push(tgt(
-            halting_vs(
-                Figure::new(3, format!("round trip p99, {label}"), v(t.rtt_p99_us), "us"),
-                |h| h.rtt_p99_us,
-            ),
-            Target::AtMost(100.0),
-        ));
+            None => {
+                figures.push(rtt_p50);
+                figures.push(tgt(rtt_p99, Target::AtMost(100.0)));
+            }
+        }
         figures.push(
             Figure::new(
                 3,

@@ -106,6 +106,9 @@ pub struct RealtimeSetup {
     /// instead of halting; `None` when not asked (`timing.idle_poll` false) or refused (see
     /// `rig::cpu_latency`).
     pub cpu_latency_us: Option<u32>,
+    /// Whether the process's other threads (HTTP workers, blocking pool, ...) were kept off the
+    /// loop's core for the run (see `rig::isolation`).
+    pub core_isolated: bool,
 }
 
 /// A rig-side frame counter: the header seq of everything the rig sends.

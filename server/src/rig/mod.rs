@@ -6,6 +6,7 @@ mod cpu_latency;
 pub mod criteria;
 mod exchange;
 pub mod faults;
+mod isolation;
 pub mod link;
 pub mod lockstep;
 pub mod metrics;

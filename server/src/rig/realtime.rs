@@ -12,6 +12,7 @@ use super::cpu_latency::CpuLatencyRequest;
 use super::exchange::{
     Bench, MAX_CALIBRATION_S, Outcome, RealtimeSetup, Recorder, RigError, RunEnd, RunResult, Tx,
 };
+use super::isolation::CoreIsolation;
 use super::link::Link;
 use super::metrics::TimingMetrics;
 use super::spec::CampaignSpec;
@@ -102,6 +103,7 @@ pub(crate) fn claim_realtime(
             spin_window_us: spin_window(period).as_micros() as u64,
             dut_sched_fifo: None,
             cpu_latency_us: cpu_latency.as_ref().map(|r| r.limit_us),
+            core_isolated: false,
         },
         _cpu_latency: cpu_latency,
     }
@@ -157,6 +159,10 @@ pub fn run(
     let cpu = loop_cpu();
     // A firmware process the rig started goes on the first core, away from the loop's.
     let dut_sched_fifo = link.raise_dut_priority(cpu.map(|_| 0));
+    // Everything else of this process leaves the loop's core until the run ends (the loop
+    // thread, spawned below, inherits that and then pins itself to it).
+    let isolation = cpu.and_then(CoreIsolation::keep_off);
+    let core_isolated = isolation.is_some();
     std::thread::scope(|scope| {
         std::thread::Builder::new()
             .name("wiprig-rt".into())
@@ -164,6 +170,7 @@ pub fn run(
                 let period = Duration::from_secs_f64(1.0 / f64::from(spec.timing.rate_hz));
                 let mut claim = claim_realtime(cpu, spec.timing.idle_poll, period);
                 claim.setup.dut_sched_fifo = dut_sched_fifo;
+                claim.setup.core_isolated = core_isolated;
                 let result = run_loop(spec, index, link, claim.setup, tap);
                 release_realtime(claim);
                 result
