@@ -215,9 +215,18 @@ mod tests {
     #[test]
     fn echoes_come_back_over_a_real_pty() {
         let t = measure(1000, Duration::from_millis(200)).unwrap();
-        assert!(t.rtt_us.len() >= 100, "{} echoes, {} lost", t.rtt_us.len(), t.lost);
+        assert!(
+            t.rtt_us.len() >= 100,
+            "{} echoes, {} lost",
+            t.rtt_us.len(),
+            t.lost
+        );
         assert!(t.rtt_us.len() as u64 + t.lost <= 200);
-        assert!(t.rtt_us.iter().all(|&r| r > 0.0 && r < GIVE_UP.as_secs_f64() * 1e6));
+        assert!(
+            t.rtt_us
+                .iter()
+                .all(|&r| r > 0.0 && r < GIVE_UP.as_secs_f64() * 1e6)
+        );
         assert!(t.rtt_us.windows(2).all(|w| w[0] <= w[1]), "sorted");
     }
 }

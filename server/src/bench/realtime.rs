@@ -198,7 +198,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
                         .vs(echo_label(*seconds), quantile(&echo.rtt_us, 0.99))
                         .note(format!(
                             "the echo: the same PTY path and scheduling, no codec, controller or \
-                             rig work, spinning for the reply; {} echoes, max {:.0} us, {} lost",
+                             rig work, waiting as the loop does; {} echoes, max {:.0} us, {} lost",
                             echo.rtt_us.len(),
                             echo.rtt_us.last().copied().unwrap_or(f64::NAN),
                             echo.lost
