@@ -558,3 +558,35 @@ async fn a_run_larger_than_one_insert_batch_round_trips_and_is_checkpointed() {
     );
     store.close().await;
 }
+
+/// A checkpoint task that its runtime drops before it ran (a tool's short-lived runtime) does
+/// not leave the store believing one is still running.
+#[test]
+fn a_checkpoint_dropped_with_its_runtime_does_not_stick() {
+    let db = TempDb::new("dropped-checkpoint");
+    let spec = short_paper_b(0.2);
+    let mut results = run_campaign(&spec, 1, |_, _, _| {});
+    results.truncate(1);
+    let first = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let store = first.block_on(async {
+        let store = Store::open(db.path()).await.unwrap();
+        store_campaign(&store, &spec, &results).await;
+        store
+    });
+    drop(first);
+    let second = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    second.block_on(async {
+        tokio::time::timeout(
+            std::time::Duration::from_secs(5),
+            store.wait_for_checkpoint(),
+        )
+        .await
+        .expect("no checkpoint can be running: its runtime is gone");
+    });
+}

@@ -120,21 +120,31 @@ impl Store {
     /// it never waits for readers or writers, and skips the frames a reader still needs), so
     /// that no request or run end waits for it. One at a time; a call while one runs is a no-op.
     fn checkpoint_in_background(&self) {
-        use std::sync::atomic::Ordering;
+        use std::sync::atomic::{AtomicBool, Ordering};
+        /// Clears the flag however the task ends, also when its runtime drops it unpolled (a
+        /// flag left set would stop all later checkpoints, and make `wait_for_checkpoint` hang).
+        struct Running(std::sync::Arc<AtomicBool>);
+        impl Drop for Running {
+            fn drop(&mut self) {
+                self.0.store(false, Ordering::Release);
+            }
+        }
         if self.checkpointing.swap(true, Ordering::AcqRel) {
             return;
         }
-        let (pool, flag) = (self.pool.clone(), self.checkpointing.clone());
+        let (pool, running) = (self.pool.clone(), Running(self.checkpointing.clone()));
         tokio::spawn(async move {
+            let _running = running;
             // A failed checkpoint loses nothing (the frames stay in the WAL, and the next one
-            // or SQLite's own threshold copies them): only logged.
+            // or SQLite's own threshold copies them): only logged, and not at all once the
+            // store is being closed (closing checkpoints anyway).
             if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
                 .execute(&pool)
                 .await
+                && !pool.is_closed()
             {
                 eprintln!("wiprig: background WAL checkpoint failed: {e}");
             }
-            flag.store(false, Ordering::Release);
         });
     }
 
