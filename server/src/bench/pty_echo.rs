@@ -69,26 +69,9 @@ fn open_pty() -> std::io::Result<(OwnedFd, OwnedFd)> {
     Ok((master, slave))
 }
 
-/// SCHED_FIFO at `priority` and pinned to `cpu`, where permitted (as the rig treats the
-/// firmware process it starts).
-fn raise_calling_thread(priority: libc::c_int, cpu: Option<usize>) {
-    // SAFETY: plain syscalls on the calling thread with initialized arguments.
-    unsafe {
-        let param = libc::sched_param {
-            sched_priority: priority,
-        };
-        libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
-        if let Some(c) = cpu {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            libc::CPU_SET(c, &mut set);
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-        }
-    }
-}
-
 /// The slave side: echoes until `stop`, waking at least every millisecond to look at it.
 fn echo(slave: OwnedFd, stop: Arc<AtomicBool>) {
-    raise_calling_thread(crate::rig::realtime::RT_PRIORITY - 1, Some(0));
+    crate::rig::realtime::fifo_and_pin(0, crate::rig::realtime::RT_PRIORITY - 1, Some(0));
     let fd = slave.as_raw_fd();
     let mut buf = [0u8; 256];
     while !stop.load(Ordering::Relaxed) {

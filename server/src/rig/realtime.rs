@@ -56,6 +56,25 @@ pub(crate) fn loop_cpu() -> Option<usize> {
         .filter(|&c| c > 0)
 }
 
+/// SCHED_FIFO at `priority` for `pid` (0: the calling thread), pinned to `cpu` when given, where
+/// permitted (how the rig treats a firmware process it started); whether SCHED_FIFO was granted.
+pub(crate) fn fifo_and_pin(pid: libc::pid_t, priority: libc::c_int, cpu: Option<usize>) -> bool {
+    // SAFETY: plain syscalls with initialized arguments; cpu_set_t is plain data, zeroed then
+    // filled by the libc macros.
+    unsafe {
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        let fifo = libc::sched_setscheduler(pid, libc::SCHED_FIFO, &param) == 0;
+        if let Some(c) = cpu {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(c, &mut set);
+            libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set);
+        }
+        fifo
+    }
+}
+
 /// What [`claim_realtime`] took: the record of it, and the PM QoS request that lasts until
 /// [`release_realtime`].
 pub(crate) struct RealtimeClaim {

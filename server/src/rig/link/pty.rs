@@ -315,22 +315,8 @@ impl Link for PtyLink {
     /// one the pid names.
     fn raise_dut_priority(&mut self, cpu: Option<usize>) -> Option<bool> {
         let pid = libc::pid_t::try_from(self.child.id()).ok()?;
-        // SAFETY: plain syscalls on a child this link owns, with initialized arguments.
-        let fifo = unsafe {
-            let param = libc::sched_param {
-                sched_priority: super::super::realtime::RT_PRIORITY - 1,
-            };
-            libc::sched_setscheduler(pid, libc::SCHED_FIFO, &param) == 0
-        };
-        if let Some(c) = cpu {
-            // SAFETY: cpu_set_t is plain data, zeroed then filled by the libc macros.
-            unsafe {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                libc::CPU_SET(c, &mut set);
-                libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set);
-            }
-        }
-        Some(fifo)
+        let priority = super::super::realtime::RT_PRIORITY - 1;
+        Some(super::super::realtime::fifo_and_pin(pid, priority, cpu))
     }
 }
 
