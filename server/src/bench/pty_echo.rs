@@ -6,10 +6,10 @@
 //! the loop's own scheduling (SCHED_FIFO, pinned to the last core, idle CPUs polling) that sends
 //! one frame-sized write per period and waits until all of it is back (spinning on non-blocking
 //! reads for half a period, as the loop does, then in poll(2)), however long that takes: the
-//! figure is the whole distribution, not the part that was on time.
-//! No codec, no controller, no rig bookkeeping, no sleeping while waiting: what it measures is
-//! the kernel's PTY path (each direction is handed to a kernel worker that flushes it to the
-//! reader) and the machine's wake-ups, which no code in the rig can go below.
+//! figure is the whole distribution, not the part that was on time. No codec, no controller, no
+//! rig bookkeeping: what it measures is the kernel's PTY path (each direction is handed to a
+//! kernel worker that flushes it to the reader) and the machine's wake-ups, which no code in
+//! the rig can go below.
 
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::sync::Arc;
@@ -136,13 +136,7 @@ fn ping(fd: libc::c_int, period: Duration, duration: Duration) -> EchoTimes {
     let start = Instant::now();
     let mut deadline = start + period;
     while deadline < start + duration {
-        let now = Instant::now();
-        if now + spin < deadline {
-            std::thread::sleep(deadline - spin - now);
-        }
-        while Instant::now() < deadline {
-            std::hint::spin_loop();
-        }
+        super::realtime::sleep_then_spin(deadline, spin);
         let sent_at = Instant::now();
         // SAFETY (here and below): our descriptor, and buffers of the lengths given.
         if unsafe { libc::write(fd, frame.as_ptr().cast(), frame.len()) } != frame.len() as isize {

@@ -56,6 +56,18 @@ fn bare_timer(rate_hz: u32, duration: Duration) -> Vec<f64> {
     .expect("the bare timer thread panicked")
 }
 
+/// Sleeps until `spin` before `deadline` in one sleep, then spins to it: how the bare timer and
+/// the PTY echo meet their deadlines.
+pub(super) fn sleep_then_spin(deadline: Instant, spin: Duration) {
+    let now = Instant::now();
+    if now + spin < deadline {
+        std::thread::sleep(deadline - spin - now);
+    }
+    while Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+}
+
 fn bare_timer_loop(rate_hz: u32, duration: Duration) -> Vec<f64> {
     let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
     let spin = crate::rig::realtime::spin_window(period);
@@ -64,13 +76,7 @@ fn bare_timer_loop(rate_hz: u32, duration: Duration) -> Vec<f64> {
     let mut out = Vec::with_capacity(n as usize);
     for k in 0..n {
         let deadline = epoch + period * k;
-        let now = Instant::now();
-        if now + spin < deadline {
-            std::thread::sleep(deadline - spin - now);
-        }
-        while Instant::now() < deadline {
-            std::hint::spin_loop();
-        }
+        sleep_then_spin(deadline, spin);
         out.push(Instant::now().duration_since(deadline).as_secs_f64() * 1e6);
     }
     out.sort_by(f64::total_cmp);
