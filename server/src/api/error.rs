@@ -62,6 +62,24 @@ impl From<StoreError> for ApiError {
                 message: reason,
                 field: Some(field),
             },
+            // Storage faults name storage, with the status a client can act on: retry later
+            // (503), or an operator must free space (507). Never a 500, never a 404.
+            e @ (StoreError::Busy(_) | StoreError::Unwritable(_)) => Self {
+                status: StatusCode::SERVICE_UNAVAILABLE,
+                code: if matches!(e, StoreError::Busy(_)) {
+                    "storage_busy"
+                } else {
+                    "storage_unavailable"
+                },
+                message: e.to_string(),
+                field: None,
+            },
+            e @ StoreError::Full(_) => Self {
+                status: StatusCode::INSUFFICIENT_STORAGE,
+                code: "storage_full",
+                message: e.to_string(),
+                field: None,
+            },
             other => Self {
                 status: StatusCode::INTERNAL_SERVER_ERROR,
                 code: "store",

@@ -18,8 +18,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-const READERS: usize = 200;
-const PACE: Duration = Duration::from_secs(1);
+pub(super) const READERS: usize = 200;
+pub(super) const PACE: Duration = Duration::from_secs(1);
 
 /// The API server on an ephemeral local port, in the caller's runtime.
 pub struct Server {
@@ -58,7 +58,7 @@ impl Server {
 }
 
 /// Latencies (ms, sorted) of `READERS` readers of `path` until `done` is set.
-fn load(
+pub(super) fn load(
     addr: SocketAddr,
     path: String,
     pace: Option<Duration>,

@@ -4,7 +4,8 @@
 //!
 //! Sections (`--only NAME,...`): `lockstep` (real-time factor of the 60 s paper-b HFMC-on run),
 //! `peer` (the Python peer in `bench/peer/`, with `--with-peer`), `realtime` (1 kHz and 10 kHz
-//! on the pty link), `store` (persist and fetch one run), `api` (readers against the series
+//! on the pty link), `store` (persist and fetch one run), `writers` (two campaigns storing at
+//! once: the single writer against a shared pool), `api` (readers against the series
 //! endpoint while a real-time run proceeds), `sweep` (100 lockstep runs on 1 and 2 workers).
 
 mod api;
@@ -16,13 +17,16 @@ mod realtime;
 mod report;
 mod store;
 mod sweep;
+mod writers;
 
 pub use report::{Figure, Report, Target};
 
 use crate::rig::spec::CampaignSpec;
 
 /// Every section, in the order they run.
-pub const SECTIONS: [&str; 6] = ["lockstep", "peer", "realtime", "store", "api", "sweep"];
+pub const SECTIONS: [&str; 7] = [
+    "lockstep", "peer", "realtime", "store", "writers", "api", "sweep",
+];
 
 /// What to measure and how long.
 #[derive(Debug, Clone)]
@@ -92,6 +96,10 @@ pub fn run(opts: &Options) -> anyhow::Result<Report> {
     if opts.wants("store") {
         opts.say("store: persist and fetch one 60 s run");
         report.extend(store::measure(opts)?);
+    }
+    if opts.wants("writers") {
+        opts.say("writers: two campaigns storing at once, one writer vs a shared pool");
+        report.extend(writers::measure(opts)?);
     }
     if opts.wants("api") {
         opts.say("api: readers against the series endpoint while a 1 kHz run proceeds");

@@ -6,6 +6,7 @@ mod design;
 mod model;
 mod run;
 mod serve;
+mod sigbus;
 mod simulate;
 
 use clap::{Parser, Subcommand};

@@ -48,6 +48,7 @@ fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let config = config(args)?;
+    super::sigbus::exit_on_sigbus();
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     runtime.block_on(async {
         let store = crate::store::Store::open(&config.db)
@@ -85,7 +86,18 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         })
         .await
         .context("server failed")?;
-        // Flush the WAL into the database file before exiting.
+        // Flush the WAL into the database file before exiting, unless the files can no longer
+        // be written: then closing would write to a memory-mapped file the kernel refuses with
+        // SIGBUS. Exit at once instead, with no destructor closing a connection on the way out;
+        // what was committed is in the WAL and replayed at the next open.
+        if let Err(e) = store.check_writable() {
+            eprintln!(
+                "wiprig: error: cannot close the database cleanly: {e}; exiting without a \
+                 checkpoint (committed data stays in the write-ahead log)"
+            );
+            eprintln!("wiprig: stopped");
+            std::process::exit(2);
+        }
         store.close().await;
         eprintln!("wiprig: stopped");
         Ok(())

@@ -11,13 +11,15 @@
 //! them, and they never await the store.
 
 pub mod live;
+mod persist;
 
 use crate::rig::campaign;
 use crate::rig::lockstep::{RigError, RunEnd, RunResult};
 use crate::rig::spec::CampaignSpec;
 use crate::rig::tap::{ChunkSink, RunTap, SeriesChunk};
-use crate::store::{CampaignId, CampaignStatus, RunId, Store};
+use crate::store::{CampaignId, CampaignStatus, RunId, Store, StoreError};
 use live::LiveHub;
+use persist::persistently;
 use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -148,9 +150,19 @@ impl Runner {
         parallel: usize,
     ) {
         let store = &self.inner.store;
-        let _ = store
-            .set_campaign_status(id, CampaignStatus::Running, None)
-            .await;
+        let what = format!("campaign {id}: status running");
+        let started = persistently(
+            &what,
+            &self.inner.shutdown,
+            StoreError::is_transient,
+            || store.set_campaign_status(id, CampaignStatus::Running, None),
+        );
+        // Invalid: the campaign was cancelled before it began; its runs then start nothing.
+        if let Err(e) = started.await
+            && !matches!(e, StoreError::Invalid { .. })
+        {
+            eprintln!("wiprig: {what}: not stored: {e}");
+        }
         let queue = Arc::new(Mutex::new(runs.into_iter()));
         let mut lanes = tokio::task::JoinSet::new();
         for _ in 0..parallel {
@@ -166,9 +178,23 @@ impl Runner {
             (CampaignStatus::Completed, None)
         };
         if end == CampaignStatus::Cancelled {
-            let _ = store.cancel_queued_runs(id).await;
+            let what = format!("campaign {id}: cancelling its queued runs");
+            let done = persistently(
+                &what,
+                &self.inner.shutdown,
+                StoreError::is_transient,
+                || store.cancel_queued_runs(id),
+            );
+            self.log_failure(&what, done.await.map(|_| ()));
         }
-        let _ = store.set_campaign_status(id, end, error).await;
+        let what = format!("campaign {id}: status {end}");
+        let done = persistently(
+            &what,
+            &self.inner.shutdown,
+            StoreError::is_transient,
+            || store.set_campaign_status(id, end, error),
+        );
+        self.log_failure(&what, done.await);
         if let Ok(mut c) = self.inner.cancels.lock() {
             c.remove(&id);
         }
@@ -208,8 +234,18 @@ impl Runner {
     /// stores the result (or the error).
     async fn run_one(&self, run_id: RunId, spec: CampaignSpec, exclusive: bool) {
         let store = &self.inner.store;
-        // Fails when the run was cancelled meanwhile: skip it.
-        if store.mark_run_running(run_id).await.is_err() {
+        // Fails for good when the run was cancelled meanwhile: skip it.
+        let what = format!("run {run_id}: status running");
+        let marked = persistently(
+            &what,
+            &self.inner.shutdown,
+            StoreError::is_transient,
+            || store.mark_run_running(run_id),
+        );
+        if let Err(e) = marked.await {
+            if !matches!(e, StoreError::Invalid { .. }) {
+                eprintln!("wiprig: {what}: {e}; the run is not started");
+            }
             return;
         }
         let stop = Arc::new(AtomicBool::new(false));
@@ -223,7 +259,13 @@ impl Runner {
         let (live_tx, batcher) = self.inner.live.open(run_id);
         let (chunk_tx, chunk_rx) = mpsc::channel::<SeriesChunk>(CHUNK_BACKLOG);
         let (recycle_tx, recycle_rx) = std::sync::mpsc::channel();
-        let writer = tokio::spawn(write_chunks(store.clone(), run_id, chunk_rx, recycle_tx));
+        let writer = tokio::spawn(write_chunks(
+            store.clone(),
+            run_id,
+            chunk_rx,
+            recycle_tx,
+            stop.clone(),
+        ));
         let tap = RunTap {
             live: Some(live_tx),
             chunks: Some(ChunkSink {
@@ -237,8 +279,8 @@ impl Runner {
             tokio::task::spawn_blocking(move || campaign::run_scenario_tapped(&spec, 0, tap)).await;
         // The tap's senders went with the run: the writer stores what is queued and ends; only
         // then may the result decide which chunks are still missing.
-        let _ = writer.await;
-        let status = self.store_result(run_id, result).await;
+        let disk_full = writer.await.unwrap_or(None);
+        let status = self.store_result(run_id, result, disk_full).await;
         let _ = batcher.await;
         self.inner.live.close(run_id, status);
         if let Ok(mut running) = self.inner.running.lock() {
@@ -246,58 +288,109 @@ impl Runner {
         }
     }
 
+    /// Stores a run's end, retrying while the storage fault passes (see [`persist`]), and
+    /// says which status it got. `disk_full` is set when the chunk writer stopped the run
+    /// because the disk was full: the result is then not attempted, and the run ends as
+    /// `error` naming the disk.
     async fn store_result(
         &self,
         run_id: RunId,
         result: Result<Result<RunResult, RigError>, tokio::task::JoinError>,
+        disk_full: Option<StoreError>,
     ) -> &'static str {
         let store = &self.inner.store;
-        match result {
-            Ok(Ok(r)) => match store.finish_run(run_id, &r).await {
-                Ok(()) => match r.end {
-                    RunEnd::Completed => "completed",
-                    RunEnd::LinkLost { .. } => "link_lost",
-                    RunEnd::Interrupted { .. } => "interrupted",
-                },
-                Err(e) => {
-                    let _ = store
-                        .fail_run(run_id, &format!("cannot store the result: {e}"))
-                        .await;
-                    "error"
+        let shutdown = &self.inner.shutdown;
+        let what = format!("run {run_id}: its end");
+        let failure = match (result, disk_full) {
+            (_, Some(full)) => format!("the run was stopped: {full}"),
+            (Ok(Ok(r)), None) => {
+                match persistently(&what, shutdown, retry_result, || {
+                    store.finish_run(run_id, &r)
+                })
+                .await
+                {
+                    Ok(()) => {
+                        return match r.end {
+                            RunEnd::Completed => "completed",
+                            RunEnd::LinkLost { .. } => "link_lost",
+                            RunEnd::Interrupted { .. } => "interrupted",
+                        };
+                    }
+                    // A full disk is retried as the short error record below: the whole
+                    // result will not fit, but the few bytes that say why may.
+                    Err(e) => format!("cannot store the result: {e}"),
                 }
-            },
-            Ok(Err(e)) => {
-                let _ = store.fail_run(run_id, &e.to_string()).await;
-                "error"
             }
-            Err(e) => {
-                let _ = store
-                    .fail_run(run_id, &format!("the run panicked: {e}"))
-                    .await;
-                "error"
-            }
+            (Ok(Err(e)), None) => e.to_string(),
+            (Err(e), None) => format!("the run panicked: {e}"),
+        };
+        let stored = persistently(&what, shutdown, StoreError::is_transient, || {
+            store.fail_run(run_id, &failure)
+        })
+        .await;
+        self.log_failure(&what, stored);
+        "error"
+    }
+
+    /// A write the queue could not make: always logged (its caller carries on).
+    fn log_failure(&self, what: &str, result: Result<(), StoreError>) {
+        if let Err(e) = result {
+            eprintln!("wiprig: {what}: not stored: {e}");
         }
     }
 }
 
+/// Whether a failed attempt to store a whole result is tried again: not on a full disk (the
+/// result will not fit; the run's end is then stored as the short error that says so).
+fn retry_result(e: &StoreError) -> bool {
+    e.is_transient() && !matches!(e, StoreError::Full(_))
+}
+
 /// Stores the chunks a run sends while it runs and hands their buffers back to the loop (so it
 /// never allocates one). A chunk that fails to store is written again with the result, so a
-/// failure here loses nothing.
+/// failure here loses nothing; it is logged once per run (with a count at the end), not once
+/// per chunk. A full disk stops the run (`stop`): nothing more of it can be stored, and
+/// running on would only hide that. Returns that error then.
 async fn write_chunks(
     store: Store,
     run_id: RunId,
     mut chunks: mpsc::Receiver<SeriesChunk>,
     recycle: std::sync::mpsc::Sender<Vec<Vec<f64>>>,
-) {
+    stop: Arc<AtomicBool>,
+) -> Option<StoreError> {
+    let (mut failed, mut total) = (0usize, 0usize);
+    let mut disk_full = None;
     while let Some(chunk) = chunks.recv().await {
+        total += 1;
         let chunk = Arc::new(chunk);
-        if let Err(e) = store.append_chunk(run_id, chunk.clone()).await {
-            eprintln!(
-                "wiprig: run {run_id}: chunk not stored during the run ({e}); it is stored with the result"
-            );
+        if disk_full.is_none() {
+            match store.append_chunk(run_id, chunk.clone()).await {
+                Ok(()) => {}
+                Err(e @ StoreError::Full(_)) => {
+                    eprintln!("wiprig: run {run_id}: stopped: {e}");
+                    stop.store(true, Ordering::Relaxed);
+                    disk_full = Some(e);
+                }
+                Err(e) => {
+                    if failed == 0 {
+                        eprintln!(
+                            "wiprig: run {run_id}: chunk not stored during the run ({e}); \
+                             it is stored with the result"
+                        );
+                    }
+                    failed += 1;
+                }
+            }
         }
         if let Ok(chunk) = Arc::try_unwrap(chunk) {
             let _ = recycle.send(chunk.columns);
         }
     }
+    if failed > 1 {
+        eprintln!(
+            "wiprig: run {run_id}: {failed} of {total} chunks were not stored during the run; \
+             they are stored with the result"
+        );
+    }
+    disk_full
 }

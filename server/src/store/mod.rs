@@ -8,7 +8,10 @@
 //! written once, in one transaction, by [`Store::finish_run`].
 
 mod codec;
+mod connection;
+mod error;
 mod parallel;
+mod reserve;
 
 use crate::rig::criteria::{Op, Verdict, Window};
 use crate::rig::lockstep::{RunEnd, RunResult};
@@ -17,13 +20,14 @@ use crate::rig::series::CHANNELS;
 use crate::rig::spec::CampaignSpec;
 use crate::rig::tap::SeriesChunk;
 use serde_json::Value;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 use std::collections::{BTreeMap, BTreeSet};
 use std::str::FromStr;
-use std::time::Duration;
 
 pub use codec::{DEFLATE, RAW, XOR_SHUFFLE_DEFLATE};
+pub use connection::{Store, StoreOptions};
+pub use error::StoreError;
+pub use reserve::RESERVE_BYTES;
 pub use types::*;
 
 /// Samples per series chunk (64 KiB of raw f64 per channel chunk); the rig cuts the same chunks
@@ -44,8 +48,9 @@ macro_rules! sqlf {
 mod series;
 mod types;
 
+use error::invalid;
 use series::encode_in_place;
-use types::{CampaignRaw, RunRaw, invalid};
+use types::{CampaignRaw, RunRaw};
 
 const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.status, \
      c.created_at, c.started_at, c.finished_at, c.error, \
@@ -72,111 +77,30 @@ const CAMPAIGN_FILTER: &str = " WHERE (?1 IS NULL OR c.status = ?1) \
         AND (r.firmware_name = ?3 OR r.firmware_version = ?3 \
              OR r.firmware_name || ' ' || r.firmware_version = ?3)))";
 
-/// The campaign store. Cheap to clone (a pool handle).
-#[derive(Debug, Clone)]
-pub struct Store {
-    pool: SqlitePool,
-    /// Set while a background WAL checkpoint runs (at most one at a time).
-    checkpointing: std::sync::Arc<std::sync::atomic::AtomicBool>,
-}
-
-/// SQLite's own checkpoint threshold, in WAL pages: a safety net only. SQLite checkpoints inside
-/// the COMMIT that crosses it, and its default (1000 pages, 4 MB) made every third stored 60 s
-/// run pay ~17 ms for copying the WAL back into the database on its run-end path. The store
-/// checkpoints in the background after each finished run instead (see
-/// [`Store::checkpoint_in_background`]); this only bites if that falls behind.
-const WAL_AUTOCHECKPOINT_PAGES: u32 = 16_384;
-
 impl Store {
-    /// Opens (creating it if missing) and migrates the store at `url_or_path`: a `sqlite:` URL
-    /// or a file path. WAL journal, 5 s busy timeout, foreign keys on.
-    pub async fn open(url_or_path: &str) -> Result<Store, StoreError> {
-        let options = if url_or_path.starts_with("sqlite:") {
-            SqliteConnectOptions::from_str(url_or_path)?
-        } else {
-            SqliteConnectOptions::new().filename(url_or_path)
-        };
-        let in_memory = url_or_path.contains(":memory:") || url_or_path.contains("mode=memory");
-        let options = options
-            .create_if_missing(true)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Normal)
-            .busy_timeout(Duration::from_secs(5))
-            .foreign_keys(true)
-            .pragma("wal_autocheckpoint", WAL_AUTOCHECKPOINT_PAGES.to_string());
-        let pool = SqlitePoolOptions::new()
-            // An in-memory database lives in one connection.
-            .max_connections(if in_memory { 1 } else { 4 })
-            .connect_with(options)
-            .await?;
-        sqlx::migrate!("../migrations").run(&pool).await?;
-        Ok(Store {
-            pool,
-            checkpointing: Default::default(),
-        })
-    }
-
-    /// Copies the WAL back into the database file on a task of its own (a PASSIVE checkpoint:
-    /// it never waits for readers or writers, and skips the frames a reader still needs), so
-    /// that no request or run end waits for it. One at a time; a call while one runs is a no-op.
-    fn checkpoint_in_background(&self) {
-        use std::sync::atomic::{AtomicBool, Ordering};
-        /// Clears the flag however the task ends, also when its runtime drops it unpolled (a
-        /// flag left set would stop all later checkpoints, and make `wait_for_checkpoint` hang).
-        struct Running(std::sync::Arc<AtomicBool>);
-        impl Drop for Running {
-            fn drop(&mut self) {
-                self.0.store(false, Ordering::Release);
-            }
-        }
-        if self.checkpointing.swap(true, Ordering::AcqRel) {
-            return;
-        }
-        let (pool, running) = (self.pool.clone(), Running(self.checkpointing.clone()));
-        tokio::spawn(async move {
-            let _running = running;
-            // A failed checkpoint loses nothing (the frames stay in the WAL, and the next one
-            // or SQLite's own threshold copies them): only logged, and not at all once the
-            // store is being closed (closing checkpoints anyway).
-            if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
-                .execute(&pool)
-                .await
-                && !pool.is_closed()
-            {
-                eprintln!("wiprig: background WAL checkpoint failed: {e}");
-            }
-        });
-    }
-
-    /// Waits until no background checkpoint runs (benchmarks time run ends from a settled WAL;
-    /// tests check the database file after one).
-    pub async fn wait_for_checkpoint(&self) {
-        while self
-            .checkpointing
-            .load(std::sync::atomic::Ordering::Acquire)
-        {
-            tokio::time::sleep(Duration::from_micros(200)).await;
-        }
-    }
-
-    /// The pool, for checks and for queries this module does not offer.
-    pub fn pool(&self) -> &SqlitePool {
-        &self.pool
-    }
-
-    /// Closes every connection (checkpointing the WAL); the store is unusable afterwards.
-    pub async fn close(&self) {
-        self.pool.close().await;
-    }
-
-    /// Records a submitted campaign, `queued`.
+    /// Records a submitted campaign, `queued`, with no runs.
     pub async fn create_campaign(
         &self,
         spec: &CampaignSpec,
         preset: Option<&str>,
     ) -> Result<CampaignId, StoreError> {
+        Ok(self.create_campaign_with_runs(spec, preset, &[]).await?.0)
+    }
+
+    /// Records a submitted campaign, `queued`, and its planned runs (each run's `campaign_id`
+    /// is ignored: it is the new campaign's), all or nothing: one transaction, so a failure
+    /// (a full disk, a busy database) leaves no campaign without its runs, and no id is handed
+    /// out for a row whose commit failed.
+    pub async fn create_campaign_with_runs(
+        &self,
+        spec: &CampaignSpec,
+        preset: Option<&str>,
+        runs: &[NewRun<'_>],
+    ) -> Result<(CampaignId, Vec<RunId>), StoreError> {
         let json = serde_json::to_string(spec)
             .map_err(|e| invalid("spec", format!("does not serialize: {e}")))?;
+        self.require_reserve()?;
+        let mut tx = self.begin_write().await?;
         let id = sqlx::query_scalar::<_, i64>(sqlf!(
             "INSERT INTO campaigns (name, preset, spec, seed, created_at) \
              VALUES (?1, ?2, ?3, ?4, {NOW}) RETURNING id"
@@ -185,9 +109,18 @@ impl Store {
         .bind(preset)
         .bind(json)
         .bind(spec.seed as i64)
-        .fetch_one(&self.pool)
+        .fetch_one(&mut *tx)
         .await?;
-        Ok(id)
+        let mut ids = Vec::with_capacity(runs.len());
+        for run in runs {
+            let run = NewRun {
+                campaign_id: id,
+                ..*run
+            };
+            ids.push(insert_run(&mut tx, &run).await?);
+        }
+        tx.commit().await?;
+        Ok((id, ids))
     }
 
     /// Moves a campaign to `status`: `running` stamps `started_at` (once), a terminal status
@@ -198,7 +131,9 @@ impl Store {
         status: CampaignStatus,
         error: Option<&str>,
     ) -> Result<(), StoreError> {
-        let done = sqlx::query(sqlf!(
+        let done = self
+            .using_reserve(|| async {
+                Ok(sqlx::query(sqlf!(
             "UPDATE campaigns SET status = ?2, error = ?3, \
                started_at = CASE WHEN ?2 = 'running' THEN coalesce(started_at, {NOW}) ELSE started_at END, \
                finished_at = CASE WHEN ?2 IN ('completed', 'cancelled', 'failed') THEN {NOW} ELSE finished_at END \
@@ -207,8 +142,10 @@ impl Store {
         .bind(id)
         .bind(status.as_str())
         .bind(error)
-        .execute(&self.pool)
-        .await?;
+        .execute(&self.writer)
+                .await?)
+            })
+            .await?;
         if done.rows_affected() == 1 {
             return Ok(());
         }
@@ -226,20 +163,24 @@ impl Store {
 
     /// Marks the campaign's runs that have not started as cancelled; returns how many.
     pub async fn cancel_queued_runs(&self, campaign_id: CampaignId) -> Result<u64, StoreError> {
-        let done = sqlx::query(sqlf!(
-            "UPDATE runs SET status = 'cancelled', finished_at = {NOW} \
+        let done = self
+            .using_reserve(|| async {
+                Ok(sqlx::query(sqlf!(
+                    "UPDATE runs SET status = 'cancelled', finished_at = {NOW} \
              WHERE campaign_id = ?1 AND status = 'queued'"
-        ))
-        .bind(campaign_id)
-        .execute(&self.pool)
-        .await?;
+                ))
+                .bind(campaign_id)
+                .execute(&self.writer)
+                .await?)
+            })
+            .await?;
         Ok(done.rows_affected())
     }
 
     pub async fn get_campaign(&self, id: CampaignId) -> Result<Option<CampaignRow>, StoreError> {
         sqlx::query_as::<_, CampaignRaw>(sqlf!("{CAMPAIGN_SELECT} WHERE c.id = ?1"))
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.reader)
             .await?
             .map(CampaignRaw::into_row)
             .transpose()
@@ -268,7 +209,7 @@ impl Store {
         .bind(status)
         .bind(filter.preset.as_deref())
         .bind(filter.firmware.as_deref())
-        .fetch_one(&self.pool)
+        .fetch_one(&self.reader)
         .await?;
         let rows = sqlx::query_as::<_, CampaignRaw>(sqlf!(
             "{CAMPAIGN_SELECT}{CAMPAIGN_FILTER} ORDER BY c.created_at DESC, c.id DESC LIMIT ?4 OFFSET ?5"
@@ -278,7 +219,7 @@ impl Store {
         .bind(filter.firmware.as_deref())
         .bind(i64::from(per_page))
         .bind(i64::from(page - 1) * i64::from(per_page))
-        .fetch_all(&self.pool)
+        .fetch_all(&self.reader)
         .await?;
         Ok(Page {
             items: rows
@@ -305,56 +246,29 @@ impl Store {
         }
         sqlx::query("DELETE FROM campaigns WHERE id = ?1")
             .bind(id)
-            .execute(&self.pool)
+            .execute(&self.writer)
             .await?;
         Ok(())
     }
 
-    /// Plans a run, `queued`.
+    /// Plans a run of an existing campaign, `queued`.
     pub async fn create_run(&self, run: NewRun<'_>) -> Result<RunId, StoreError> {
-        let values = serde_json::to_string(run.sweep_values)?;
-        let spec = serde_json::to_string(run.run_spec)
-            .map_err(|e| invalid("run_spec", format!("does not serialize: {e}")))?;
-        let result = sqlx::query_scalar::<_, i64>(
-            "INSERT INTO runs (campaign_id, ordinal, label, sweep_values, run_spec, seed, link) \
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7) RETURNING id",
-        )
-        .bind(run.campaign_id)
-        .bind(i64::from(run.ordinal))
-        .bind(run.label)
-        .bind(values)
-        .bind(spec)
-        .bind(run.seed as i64)
-        .bind(run.link)
-        .fetch_one(&self.pool)
-        .await;
-        match result {
-            Ok(id) => Ok(id),
-            Err(sqlx::Error::Database(e)) if e.is_foreign_key_violation() => {
-                Err(StoreError::NotFound {
-                    what: "campaign",
-                    id: run.campaign_id,
-                })
-            }
-            Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Err(invalid(
-                "ordinal",
-                format!(
-                    "campaign {} already has a run {}",
-                    run.campaign_id, run.ordinal
-                ),
-            )),
-            Err(e) => Err(e.into()),
-        }
+        let mut tx = self.begin_write().await?;
+        let id = insert_run(&mut tx, &run).await?;
+        tx.commit().await?;
+        Ok(id)
     }
 
     /// `queued` -> `running`, stamping `started_at`.
     pub async fn mark_run_running(&self, id: RunId) -> Result<(), StoreError> {
+        // A spent reserve means the disk is full: start nothing new.
+        self.require_reserve()?;
         let done = sqlx::query(sqlf!(
             "UPDATE runs SET status = 'running', started_at = {NOW} \
              WHERE id = ?1 AND status = 'queued'"
         ))
         .bind(id)
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await?;
         self.transition_checked(id, done.rows_affected(), RunStatus::Running)
             .await
@@ -371,7 +285,7 @@ impl Store {
         }
         let status: Option<String> = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?1")
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.reader)
             .await?;
         match status {
             None => Err(StoreError::NotFound { what: "run", id }),
@@ -429,7 +343,7 @@ impl Store {
             encode_in_place(series, &missing)
         }?;
 
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.begin_write().await?;
         let done = sqlx::query(sqlf!(
             "UPDATE runs SET status = ?2, verdict = ?3, \"end\" = ?4, link = ?5, \
                firmware_name = ?6, firmware_version = ?7, firmware_capabilities = ?8, \
@@ -514,14 +428,18 @@ impl Store {
 
     /// A run that could not be carried out (no DUT, refused handshake, ...): `error`, no data.
     pub async fn fail_run(&self, id: RunId, error: &str) -> Result<(), StoreError> {
-        let done = sqlx::query(sqlf!(
-            "UPDATE runs SET status = 'error', error = ?2, finished_at = {NOW} \
+        let done = self
+            .using_reserve(|| async {
+                Ok(sqlx::query(sqlf!(
+                    "UPDATE runs SET status = 'error', error = ?2, finished_at = {NOW} \
              WHERE id = ?1 AND status IN ('queued', 'running')"
-        ))
-        .bind(id)
-        .bind(error)
-        .execute(&self.pool)
-        .await?;
+                ))
+                .bind(id)
+                .bind(error)
+                .execute(&self.writer)
+                .await?)
+            })
+            .await?;
         self.transition_checked(id, done.rows_affected(), RunStatus::Error)
             .await
     }
@@ -529,7 +447,7 @@ impl Store {
     pub async fn get_run(&self, id: RunId) -> Result<Option<RunRow>, StoreError> {
         sqlx::query_as::<_, RunRaw>(sqlf!("{RUN_SELECT} WHERE id = ?1"))
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.reader)
             .await?
             .map(RunRaw::into_row)
             .transpose()
@@ -541,7 +459,7 @@ impl Store {
             "{RUN_SELECT} WHERE campaign_id = ?1 ORDER BY ordinal"
         ))
         .bind(campaign_id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.reader)
         .await?;
         if rows.is_empty() && self.get_campaign(campaign_id).await?.is_none() {
             return Err(StoreError::NotFound {
@@ -558,7 +476,7 @@ impl Store {
         let rows: Vec<(String, f64)> =
             sqlx::query_as("SELECT name, value FROM run_metrics WHERE run_id = ?1")
                 .bind(id)
-                .fetch_all(&self.pool)
+                .fetch_all(&self.reader)
                 .await?;
         Ok(rows.into_iter().collect())
     }
@@ -580,7 +498,7 @@ impl Store {
                  FROM verdicts WHERE run_id = ?1 ORDER BY idx",
         )
         .bind(id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.reader)
         .await?;
         rows.into_iter()
             .map(|(metric, op, limit, value, passed, window, message)| {
@@ -603,7 +521,7 @@ impl Store {
     async fn require_run(&self, id: RunId) -> Result<(), StoreError> {
         let found: Option<i64> = sqlx::query_scalar("SELECT id FROM runs WHERE id = ?1")
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.reader)
             .await?;
         found
             .map(|_| ())
@@ -614,7 +532,7 @@ impl Store {
     /// kept; nothing finished is touched) and their campaigns, and any campaign left `running`,
     /// become `failed` with error "interrupted". Returns how many runs were marked.
     pub async fn recover_interrupted(&self) -> Result<u64, StoreError> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.begin_write().await?;
         sqlx::query(sqlf!(
             "UPDATE campaigns SET status = 'failed', error = 'interrupted', finished_at = {NOW} \
              WHERE status = 'running' OR (status = 'queued' AND id IN \
@@ -645,7 +563,7 @@ impl Store {
     /// `PRAGMA integrity_check`: `Ok(())` when the file is sound, else the problems found.
     pub async fn integrity_check(&self) -> Result<(), StoreError> {
         let lines: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check")
-            .fetch_all(&self.pool)
+            .fetch_all(&self.reader)
             .await?;
         if lines == ["ok"] {
             Ok(())
@@ -677,4 +595,44 @@ struct EncodedChunk {
     t_last: f64,
     encoding: &'static str,
     data: Vec<u8>,
+}
+
+/// Inserts one planned run in `tx` (see [`Store::create_run`]).
+async fn insert_run(
+    tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>,
+    run: &NewRun<'_>,
+) -> Result<RunId, StoreError> {
+    let values = serde_json::to_string(run.sweep_values)?;
+    let spec = serde_json::to_string(run.run_spec)
+        .map_err(|e| invalid("run_spec", format!("does not serialize: {e}")))?;
+    let result = sqlx::query_scalar::<_, i64>(
+        "INSERT INTO runs (campaign_id, ordinal, label, sweep_values, run_spec, seed, link) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7) RETURNING id",
+    )
+    .bind(run.campaign_id)
+    .bind(i64::from(run.ordinal))
+    .bind(run.label)
+    .bind(values)
+    .bind(spec)
+    .bind(run.seed as i64)
+    .bind(run.link)
+    .fetch_one(&mut **tx)
+    .await;
+    match result {
+        Ok(id) => Ok(id),
+        Err(sqlx::Error::Database(e)) if e.is_foreign_key_violation() => {
+            Err(StoreError::NotFound {
+                what: "campaign",
+                id: run.campaign_id,
+            })
+        }
+        Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Err(invalid(
+            "ordinal",
+            format!(
+                "campaign {} already has a run {}",
+                run.campaign_id, run.ordinal
+            ),
+        )),
+        Err(e) => Err(e.into()),
+    }
 }

@@ -80,7 +80,7 @@ impl Store {
         for c in &fetch {
             q = q.bind(*c);
         }
-        let rows = q.fetch_all(&self.pool).await?;
+        let rows = q.fetch_all(&self.reader).await?;
         // Decoding is CPU work (tens of ms for a whole run): off the async workers, on every
         // core.
         let mut decoded_rows = Vec::with_capacity(rows.len());
@@ -141,7 +141,7 @@ impl Store {
         let chunks = tokio::task::spawn_blocking(move || encode_chunk(&chunk))
             .await
             .map_err(|e| StoreError::Corrupt(format!("series encoder panicked: {e}")))?;
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.begin_write().await?;
         let running: Option<i64> =
             sqlx::query_scalar("SELECT id FROM runs WHERE id = ?1 AND status = 'running'")
                 .bind(run_id)
@@ -159,7 +159,7 @@ impl Store {
         let rows: Vec<i64> =
             sqlx::query_scalar("SELECT DISTINCT chunk_index FROM series_chunks WHERE run_id = ?1")
                 .bind(run_id)
-                .fetch_all(&self.pool)
+                .fetch_all(&self.reader)
                 .await?;
         Ok(rows.into_iter().map(|i| i as usize).collect())
     }
@@ -170,7 +170,7 @@ impl Store {
         let n: Option<i64> =
             sqlx::query_scalar("SELECT sum(length(data)) FROM series_chunks WHERE run_id = ?1")
                 .bind(run_id)
-                .fetch_one(&self.pool)
+                .fetch_one(&self.reader)
                 .await?;
         Ok(n.unwrap_or(0) as u64)
     }

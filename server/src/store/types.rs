@@ -5,37 +5,6 @@ use super::*;
 pub type CampaignId = i64;
 pub type RunId = i64;
 
-/// Store failures, by what an API layer answers: [`NotFound`](Self::NotFound) 404,
-/// [`Invalid`](Self::Invalid) 400/409 (bad argument or a transition the row's state forbids),
-/// the rest 500.
-#[derive(Debug, thiserror::Error)]
-pub enum StoreError {
-    #[error("{what} {id} not found")]
-    NotFound { what: &'static str, id: i64 },
-    #[error("{field}: {reason}")]
-    Invalid { field: String, reason: String },
-    #[error("database: {0}")]
-    Db(#[from] sqlx::Error),
-    #[error("migrations: {0}")]
-    Migrate(#[from] sqlx::migrate::MigrateError),
-    /// Stored data that does not decode (a bug or a damaged file).
-    #[error("corrupt store: {0}")]
-    Corrupt(String),
-}
-
-impl From<serde_json::Error> for StoreError {
-    fn from(e: serde_json::Error) -> Self {
-        StoreError::Corrupt(format!("json: {e}"))
-    }
-}
-
-pub(super) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> StoreError {
-    StoreError::Invalid {
-        field: field.into(),
-        reason: reason.into(),
-    }
-}
-
 macro_rules! status_enum {
     ($(#[$m:meta])* $name:ident { $($variant:ident => $text:literal),* $(,)? }) => {
         $(#[$m])*

@@ -1,0 +1,157 @@
+//! The store's writer under two campaigns at once: each stores its runs as the queue does
+//! (every full chunk while the run runs, then the run's end), both at the same time, while
+//! readers at 1 request/s each (a dashboard's pace) fetch a stored run's series through the
+//! API. Measured for the store's single writer connection and, in the same invocation, for
+//! the layout before it (every query on one shared pool of four, transactions `BEGIN
+//! DEFERRED`), whose chunk appends SQLite refused with "database is locked" when the other
+//! campaign had committed between their read and their write.
+
+use super::api::{PACE, READERS, Server, load};
+use super::store::{SERIES_QUERY, new_run};
+use super::{Figure, Options, Target, median, quantile};
+use crate::rig::lockstep::RunResult;
+use crate::rig::spec::CampaignSpec;
+use crate::rig::tap::SeriesChunk;
+use crate::store::{CHUNK_SAMPLES, Store, StoreOptions};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// What one layout gave: run-end times (ms), refused writes, API latencies (ms, sorted).
+struct Outcome {
+    persist_ms: Vec<f64>,
+    refused: usize,
+    writes: usize,
+    api_ms: Vec<f64>,
+}
+
+/// One campaign of `runs` runs stored as the runner stores them; run-end times and refusals.
+async fn campaign(
+    store: Store,
+    spec: CampaignSpec,
+    result: Arc<RunResult>,
+    runs: usize,
+) -> anyhow::Result<(Vec<f64>, usize, usize)> {
+    let (mut persist_ms, mut refused, mut writes) = (Vec::new(), 0, 0);
+    let n = result.series.len();
+    for _ in 0..runs {
+        let id = new_run(&store, &spec).await?;
+        for index in 0..n / CHUNK_SAMPLES {
+            let first = index * CHUNK_SAMPLES;
+            let chunk = SeriesChunk {
+                index,
+                first_sample: first,
+                columns: result.series.copy_range(first, CHUNK_SAMPLES),
+            };
+            writes += 1;
+            // The runner logs a refused chunk and stores it with the result: count it.
+            if store.append_chunk(id, Arc::new(chunk)).await.is_err() {
+                refused += 1;
+            }
+        }
+        let start = Instant::now();
+        writes += 1;
+        match store.finish_run(id, &result).await {
+            Ok(()) => persist_ms.push(start.elapsed().as_secs_f64() * 1e3),
+            Err(_) => refused += 1,
+        }
+    }
+    Ok((persist_ms, refused, writes))
+}
+
+async fn measure_layout(
+    options: StoreOptions,
+    tag: &str,
+    spec: &CampaignSpec,
+    result: &Arc<RunResult>,
+    runs: usize,
+) -> anyhow::Result<Outcome> {
+    let db = super::scratch_path(tag);
+    super::remove_db(&db);
+    let store = Store::open_with(&db.to_string_lossy(), options).await?;
+    let read = new_run(&store, spec).await?;
+    store.finish_run(read, result).await?;
+    let server = Server::start(store.clone(), 2).await?;
+    let done = Arc::new(AtomicBool::new(false));
+    let path = format!("/api/runs/{read}/series?{SERIES_QUERY}");
+    let readers = load(server.addr, path, Some(PACE), done.clone());
+    let a = tokio::spawn(campaign(store.clone(), spec.clone(), result.clone(), runs));
+    let b = tokio::spawn(campaign(store.clone(), spec.clone(), result.clone(), runs));
+    let (a, b) = (a.await??, b.await??);
+    done.store(true, Ordering::Relaxed);
+    let api_ms =
+        tokio::task::spawn_blocking(move || readers.join().expect("load thread")).await??;
+    server.stop().await;
+    store.close().await;
+    super::remove_db(&db);
+    Ok(Outcome {
+        persist_ms: [a.0, b.0].concat(),
+        refused: a.1 + b.1,
+        writes: a.2 + b.2,
+        api_ms,
+    })
+}
+
+pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
+    let runs = if opts.quick { 4 } else { 12 };
+    let mut spec = super::paper_b_hfmc_on();
+    spec.link = crate::rig::link::LinkKind::Wire;
+    let (_, result) = super::lockstep::time_run(&spec, &spec.link.clone())?;
+    let result = Arc::new(result);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let (single, pooled) = runtime.block_on(async {
+        let pooled = StoreOptions {
+            single_writer: false,
+            ..StoreOptions::default()
+        };
+        let single = measure_layout(StoreOptions::default(), "writer", &spec, &result, runs);
+        let single = single.await?;
+        let pooled = measure_layout(pooled, "pooled", &spec, &result, runs).await?;
+        anyhow::Ok((single, pooled))
+    })?;
+    let note = |o: &Outcome| {
+        format!(
+            "{} of {} writes refused; run end max {:.1} ms; API p50 {:.2} ms over {} requests",
+            o.refused,
+            o.writes,
+            o.persist_ms.iter().copied().fold(f64::NAN, f64::max),
+            quantile(&o.api_ms, 0.5),
+            o.api_ms.len()
+        )
+    };
+    Ok(vec![
+        Figure::new(
+            4,
+            "run end, two campaigns storing at once",
+            median(single.persist_ms.clone()),
+            "ms",
+        )
+        .vs_faster("shared pool, ms", median(pooled.persist_ms.clone()))
+        .target(Target::AtMost(20.0))
+        .note(format!(
+            "{runs} 60 s runs per campaign, 7 chunks each streamed while it runs; one writer: {}; \
+             shared pool: {}",
+            note(&single),
+            note(&pooled)
+        )),
+        Figure::new(
+            4,
+            "writes refused, two campaigns storing at once",
+            single.refused as f64,
+            "",
+        )
+        .vs("shared pool", pooled.refused as f64)
+        .target(Target::AtMost(0.0)),
+        Figure::new(
+            5,
+            format!("API p99 while two campaigns store, {READERS} readers at 1 req/s"),
+            quantile(&single.api_ms, 0.99),
+            "ms",
+        )
+        .vs("shared pool, ms", quantile(&pooled.api_ms, 0.99))
+        .target(Target::AtMost(10.0)),
+    ])
+}
