@@ -78,7 +78,7 @@ fn staircase_adds_m_g_per_step_and_exposes_steps() {
     }
     assert!(close(s.force_at(1000.0), 4.0 * w), "the full load stays");
     assert!(close(s.duration_hint(), 2.0 + 4.0 * 6.5));
-    let steps = s.staircase_steps();
+    let steps = s.staircase_steps(f64::INFINITY);
     assert_eq!(steps.len(), 4);
     assert_eq!(
         (steps[0].step, steps[0].start_s, steps[0].end_s),
@@ -103,7 +103,7 @@ fn staircase_adds_m_g_per_step_and_exposes_steps() {
     assert!(close(s.force_at(3.9), 20.0));
     assert_eq!(s.force_at(4.0), 0.0);
     assert_eq!(s.duration_hint(), 4.0);
-    let steps = s.staircase_steps();
+    let steps = s.staircase_steps(f64::INFINITY);
     assert_eq!(steps[1].end_s, Some(4.0));
     assert_eq!(steps[1].height_m, Some(0.5));
     assert!(close(s.push_at(1.5, 0.7).moment_nm, 20.0 * 0.5));
@@ -820,7 +820,7 @@ proptest! {
                 prop_assert!(!p.force_n.is_nan() && !p.moment_nm.is_nan());
             }
             prop_assert!(!s.duration_hint().is_nan());
-            let _ = s.staircase_steps();
+            let _ = s.staircase_steps(1e4);
         }
     }
 }

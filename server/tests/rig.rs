@@ -287,3 +287,63 @@ fn a_realtime_run_without_idle_polling_records_no_latency_limit() {
     let setup = r.realtime.expect("the run records the scheduling it got");
     assert_eq!(setup.cpu_latency_us, None, "{setup:?}");
 }
+
+/// A link whose DUT stops answering after `answered` replies, waiting out each timeout as a
+/// real link does.
+struct FallsSilent {
+    inner: Box<dyn wiprig_server::rig::link::Link>,
+    answered: u32,
+}
+
+impl wiprig_server::rig::link::Link for FallsSilent {
+    fn send(
+        &mut self,
+        frame: &wiprig_protocol::Frame,
+    ) -> Result<(), wiprig_server::rig::link::LinkError> {
+        self.inner.send(frame)
+    }
+
+    fn recv(
+        &mut self,
+        timeout: std::time::Duration,
+    ) -> Result<Option<wiprig_protocol::Frame>, wiprig_server::rig::link::LinkError> {
+        if self.answered == 0 {
+            std::thread::sleep(timeout);
+            return Ok(None);
+        }
+        let frame = self.inner.recv(timeout)?;
+        if frame.is_some() {
+            self.answered -= 1;
+        }
+        Ok(frame)
+    }
+
+    fn set_time_us(&mut self, now_us: u64) {
+        self.inner.set_time_us(now_us)
+    }
+}
+
+#[test]
+fn a_lockstep_dut_that_falls_silent_ends_the_run_as_link_lost_after_the_silence_limit() {
+    use wiprig_server::rig::lockstep::{self, MAX_SILENCE, RunEnd};
+    let spec = CampaignSpec::from_json(
+        r#"{"name": "x", "link": "in-process", "timing": {"reply_timeout_ms": 250},
+            "scenarios": [{"name": "s", "duration_s": 600}]}"#,
+    )
+    .unwrap();
+    let inner = wiprig_server::rig::campaign::open_link(&spec.link, "rust").unwrap();
+    let mut link = FallsSilent {
+        inner,
+        answered: 2000,
+    };
+    let started = std::time::Instant::now();
+    let r = lockstep::run(&spec, 0, &mut link).unwrap();
+    let took = started.elapsed();
+    let RunEnd::LinkLost { at_s, message } = &r.end else {
+        panic!("ended {:?}", r.end);
+    };
+    assert!(message.contains("answered none"), "{message}");
+    // It ran while the DUT answered, then waited out the silence limit, not 600 s x 250 ms.
+    assert!(*at_s > 1.0 && *at_s < 3.0, "{at_s}");
+    assert!(took >= MAX_SILENCE && took < MAX_SILENCE * 2, "{took:?}");
+}

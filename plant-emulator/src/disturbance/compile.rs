@@ -12,6 +12,23 @@ pub const MAX_ABS_HEIGHT_M: f64 = 100.0;
 /// Bound on `frequency_hz`; anything above the control rate's Nyquist frequency aliases anyway.
 pub const MAX_FREQUENCY_HZ: f64 = 1e6;
 
+/// Most segments in one script. The control loop sums every active segment each period (up to
+/// three pieces per segment), and a stored run keeps the script: far above any experiment (the
+/// paper's use one or two; a push every 15 s for an hour is 240), low enough that evaluating
+/// all of them stays a few microseconds per period and a spec cannot grow without bound.
+/// Longer scripted sequences belong in a `profile`.
+pub const MAX_SEGMENTS: usize = 256;
+
+/// Most `[t_s, force_n]` points of all the profiles of one script together (CSV rows or inline
+/// `points`). Each point costs 16 bytes per copy and a run holds about three (the stored spec,
+/// the script's own, the evaluated table), so this keeps a script under ~50 MB; it is 1000 s
+/// of a profile sampled at the reference rig's 1 kHz control rate.
+pub const MAX_PROFILE_POINTS: usize = 1_000_000;
+
+/// Longest `description` (bytes, UTF-8): a sentence or a paragraph, not a document. A stored run
+/// keeps a copy, so an unbounded text would be multiplied by every run of a sweep.
+pub const MAX_DESCRIPTION_BYTES: usize = 4096;
+
 /// Validation context of one segment: builds errors that name it.
 pub(super) struct Check {
     pub(super) i: usize,

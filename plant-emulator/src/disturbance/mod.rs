@@ -39,7 +39,10 @@ mod profile;
 mod spec;
 
 use compile::{Check, Piece};
-pub use compile::{MAX_ABS_FORCE_N, MAX_ABS_HEIGHT_M, MAX_FREQUENCY_HZ, MAX_TIME_S};
+pub use compile::{
+    MAX_ABS_FORCE_N, MAX_ABS_HEIGHT_M, MAX_DESCRIPTION_BYTES, MAX_FREQUENCY_HZ, MAX_PROFILE_POINTS,
+    MAX_SEGMENTS, MAX_TIME_S,
+};
 pub use profile::parse_profile_csv;
 pub use spec::*;
 
@@ -160,16 +163,21 @@ impl DisturbanceScript {
         self.duration_hint
     }
 
-    /// Every loaded step of every staircase, in script order.
-    pub fn staircase_steps(&self) -> Vec<StaircaseStep> {
+    /// Every loaded step of every staircase that starts before `horizon_s` (the run's end), in
+    /// script order. Steps from the horizon on are never built: a staircase may say
+    /// `count: 4294967295`, and what a run can see of it is bounded by the run, not by the
+    /// count (an infinite horizon does build every step). A step that starts before the
+    /// horizon keeps its full `end_s` (the caller clips it to the run), so the per-step figures
+    /// are those of the unclipped staircase.
+    pub fn staircase_steps(&self, horizon_s: f64) -> Vec<StaircaseStep> {
         let mut out = Vec::new();
         for (segment, seg) in self.spec.segments.iter().enumerate() {
             let SegmentSpec::Staircase(s) = seg else {
                 continue;
             };
             let per_step = s.mass_per_step_kg * s.g.unwrap_or(DEFAULT_G);
-            for step in 1..=s.count {
-                let start_s = s.start_s + f64::from(step - 1) * s.interval_s;
+            for step in 1..=steps_before(s, horizon_s) {
+                let start_s = step_start(s, step);
                 let end_s = if step < s.count {
                     Some(start_s + s.interval_s)
                 } else {
@@ -188,4 +196,52 @@ impl DisturbanceScript {
         }
         out
     }
+
+    /// How many steps [`staircase_steps`](Self::staircase_steps) returns for `horizon_s`,
+    /// without building them (a few comparisons per staircase): what a caller checks against
+    /// its own budget before asking for the steps.
+    pub fn staircase_step_count(&self, horizon_s: f64) -> u64 {
+        self.staircase_step_counts(horizon_s)
+            .map(|(_, n)| u64::from(n))
+            .sum()
+    }
+
+    /// `(segment index, steps starting before horizon_s)` of every staircase, in script order.
+    pub fn staircase_step_counts(&self, horizon_s: f64) -> impl Iterator<Item = (usize, u32)> {
+        let segments = self.spec.segments.iter().enumerate();
+        segments.filter_map(move |(i, seg)| match seg {
+            SegmentSpec::Staircase(s) => Some((i, steps_before(s, horizon_s))),
+            _ => None,
+        })
+    }
 }
+
+/// When step `step` (1-based) of `s` starts: the one expression every caller uses, so that the
+/// count of steps before a horizon and the steps built agree to the last bit.
+fn step_start(s: &StaircaseSpec, step: u32) -> f64 {
+    s.start_s + f64::from(step.saturating_sub(1)) * s.interval_s
+}
+
+/// How many of the `count` steps of `s` start before `horizon_s`. Start times grow with the
+/// step (the interval is > 0 once validated), so this is a binary search: at most 32
+/// evaluations whatever the count, and no step is built. A NaN horizon sees no step.
+fn steps_before(s: &StaircaseSpec, horizon_s: f64) -> u32 {
+    let starts_before = |step: u32| step_start(s, step) < horizon_s;
+    if s.count == 0 || !starts_before(1) {
+        return 0;
+    }
+    // Invariant: step `lo` starts before the horizon, and the answer is in [lo, hi].
+    let (mut lo, mut hi) = (1u32, s.count);
+    while lo < hi {
+        let mid = lo + (hi - lo).div_ceil(2);
+        if starts_before(mid) {
+            lo = mid;
+        } else {
+            hi = mid - 1;
+        }
+    }
+    lo
+}
+
+#[cfg(test)]
+mod tests;

@@ -5,7 +5,9 @@ use super::*;
 /// Parses a `t_s,force_n` profile: two comma-separated columns, `#` starts a comment, blank
 /// lines are skipped, and the first line may be a header (both columns non-numeric; one bad
 /// column is an error, not a header, so a typo is not silently dropped). Times must be
-/// non-decreasing. Errors carry the 1-based line number.
+/// non-decreasing, and there are at most [`MAX_PROFILE_POINTS`] points (parsing stops at the
+/// first one over, so a huge file is refused without being held as points). Errors carry the
+/// 1-based line number.
 pub fn parse_profile_csv(text: &str) -> Result<Vec<[f64; 2]>, DisturbanceError> {
     let line_err = |line: usize, message: String| DisturbanceError {
         line: Some(line),
@@ -45,6 +47,10 @@ pub fn parse_profile_csv(text: &str) -> Result<Vec<[f64; 2]>, DisturbanceError> 
             && p[0] < last[0]
         {
             let msg = format!("time {} is before the previous time {}", p[0], last[0]);
+            return Err(line_err(line, msg));
+        }
+        if points.len() == MAX_PROFILE_POINTS {
+            let msg = format!("more than {MAX_PROFILE_POINTS} data points");
             return Err(line_err(line, msg));
         }
         points.push(p);

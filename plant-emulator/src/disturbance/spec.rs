@@ -209,6 +209,7 @@ impl ScriptSpec {
                 return Err(top_err(None, msg));
             }
         };
+        check_sizes(items.len(), description.as_deref())?;
         let mut segments = Vec::with_capacity(items.len());
         for (i, item) in items.into_iter().enumerate() {
             let kind = check_schema(i, &item)?;
@@ -232,17 +233,37 @@ impl ScriptSpec {
         &self,
         mut resolve: impl FnMut(&str) -> Result<String, String>,
     ) -> Result<DisturbanceScript, DisturbanceError> {
+        // Before the clone: a spec built by serde (not `from_json`) meets the same bounds.
+        check_sizes(self.segments.len(), self.description.as_deref())?;
         let mut script = DisturbanceScript {
             spec: self.clone(),
             ..Default::default()
         };
+        let mut points = 0usize;
         for (i, seg) in script.spec.segments.iter_mut().enumerate() {
             let c = Check {
                 i,
                 kind: seg.type_name(),
             };
+            let field = match seg {
+                SegmentSpec::Profile(p) if p.csv.is_some() => "csv",
+                _ => "points",
+            };
             let settles = compile::compile(&c, seg, &mut resolve, &mut script.pieces)?;
             script.duration_hint = script.duration_hint.max(settles);
+            if let SegmentSpec::Profile(p) = seg {
+                points += p.points.as_ref().map_or(0, Vec::len);
+                if points > MAX_PROFILE_POINTS {
+                    let msg = format!(
+                        "the script's profiles have more than {MAX_PROFILE_POINTS} points in all"
+                    );
+                    return Err(DisturbanceError {
+                        segment: Some(i),
+                        kind: Some(c.kind.to_string()),
+                        ..top_err(Some(field), msg)
+                    });
+                }
+            }
         }
         Ok(script)
     }
@@ -255,6 +276,25 @@ impl ScriptSpec {
             ))
         })
     }
+}
+
+/// The script-wide size bounds ([`MAX_SEGMENTS`], [`MAX_DESCRIPTION_BYTES`]), checked before
+/// any segment is converted or copied.
+fn check_sizes(segments: usize, description: Option<&str>) -> Result<(), DisturbanceError> {
+    if segments > MAX_SEGMENTS {
+        let msg = format!("{segments} segments, more than the {MAX_SEGMENTS} a script may have");
+        return Err(top_err(Some("segments"), msg));
+    }
+    if let Some(d) = description
+        && d.len() > MAX_DESCRIPTION_BYTES
+    {
+        let msg = format!(
+            "{} bytes, longer than the {MAX_DESCRIPTION_BYTES} allowed",
+            d.len()
+        );
+        return Err(top_err(Some("description"), msg));
+    }
+    Ok(())
 }
 
 pub(super) fn check_schema(i: usize, item: &Value) -> Result<&'static str, DisturbanceError> {

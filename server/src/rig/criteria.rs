@@ -73,9 +73,22 @@ impl Criterion {
     }
 }
 
+/// Most criteria one scenario may have. Each is judged once, but each distinct window costs the
+/// run a whole metrics accumulator fed every sample (with its own staircase step statistics),
+/// and every verdict is stored with the run: 64 is many times what any test needs (the
+/// presets use two to four) and keeps that per-sample cost small.
+pub const MAX_CRITERIA: usize = 64;
+
+/// Longest metric name that is looked up for a "did you mean" suggestion: the longest valid
+/// name is under 40 bytes, and the edit distance costs the product of the lengths, so a
+/// megabyte-long name gets no suggestion rather than seconds of CPU.
+const MAX_SUGGESTED_NAME_BYTES: usize = 64;
+
 /// Why a criterion list was refused; names the criterion by its index in the list.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CriterionError {
+    #[error("{count} criteria, more than the {MAX_CRITERIA} a scenario may have")]
+    TooMany { count: usize },
     #[error("criteria[{index}]: unknown metric `{name}`{suggestion}; valid metrics: {valid}")]
     UnknownMetric {
         index: usize,
@@ -112,8 +125,12 @@ pub fn metric_names() -> impl Iterator<Item = &'static str> {
 /// Checks names, limits and windows up front, so a typo in a campaign is an error at load time
 /// rather than a failed (or worse, skipped) verdict an hour into the run.
 pub fn validate(criteria: &[Criterion]) -> Result<(), CriterionError> {
+    if criteria.len() > MAX_CRITERIA {
+        return Err(CriterionError::TooMany {
+            count: criteria.len(),
+        });
+    }
     for (index, c) in criteria.iter().enumerate() {
-        let metric = c.metric.clone();
         if !metric_names().any(|n| n == c.metric) {
             let suggestion = closest_name(&c.metric)
                 .map(|n| format!(" (did you mean `{n}`?)"))
@@ -121,11 +138,12 @@ pub fn validate(criteria: &[Criterion]) -> Result<(), CriterionError> {
             let valid = metric_names().collect::<Vec<_>>().join(", ");
             return Err(CriterionError::UnknownMetric {
                 index,
-                name: metric,
+                name: shortened(&c.metric),
                 suggestion,
                 valid,
             });
         }
+        let metric = c.metric.clone();
         if !c.limit.is_finite() {
             return Err(CriterionError::NonFiniteLimit {
                 index,
@@ -159,6 +177,9 @@ pub fn validate(criteria: &[Criterion]) -> Result<(), CriterionError> {
 /// A valid name the user plausibly meant: one it is a prefix of (`max_tilt`), else the nearest
 /// by edit distance if that is close enough to be a typo.
 fn closest_name(name: &str) -> Option<&'static str> {
+    if name.len() > MAX_SUGGESTED_NAME_BYTES {
+        return None;
+    }
     if let Some(n) = metric_names().find(|n| name.len() >= 3 && n.starts_with(name)) {
         return Some(n);
     }
@@ -166,6 +187,19 @@ fn closest_name(name: &str) -> Option<&'static str> {
         .map(|n| (n, edit_distance(name, n)))
         .min_by_key(|p| p.1)?;
     (dist <= (name.len() / 3).max(2)).then_some(best)
+}
+
+/// `name` as quoted back in an error: an unknown name can be as long as the request, and the
+/// message needs only enough of it to recognise.
+fn shortened(name: &str) -> String {
+    if name.len() <= MAX_SUGGESTED_NAME_BYTES {
+        return name.to_string();
+    }
+    let mut end = MAX_SUGGESTED_NAME_BYTES;
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}... ({} bytes)", &name[..end], name.len())
 }
 
 fn edit_distance(a: &str, b: &str) -> usize {
@@ -303,4 +337,50 @@ fn num(v: f64) -> String {
     let digits = (5 - v.abs().log10().floor() as i32).max(0) as usize;
     let s = format!("{v:.digits$}");
     s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, Instant};
+
+    fn criterion(metric: &str) -> Criterion {
+        Criterion {
+            metric: metric.into(),
+            op: Op::Lt,
+            limit: 1.0,
+            window: None,
+        }
+    }
+
+    #[test]
+    fn more_criteria_than_the_cap_are_refused() {
+        let list = vec![criterion("samples"); MAX_CRITERIA];
+        validate(&list).unwrap();
+        let list = vec![criterion("samples"); MAX_CRITERIA + 1];
+        assert_eq!(
+            validate(&list),
+            Err(CriterionError::TooMany {
+                count: MAX_CRITERIA + 1
+            })
+        );
+    }
+
+    #[test]
+    fn a_huge_unknown_name_is_refused_fast_with_a_short_message() {
+        let name = "é".repeat(500_000);
+        let started = Instant::now();
+        let e = validate(&[criterion(&name)]).unwrap_err();
+        assert!(
+            started.elapsed() < Duration::from_secs(1),
+            "{:?}",
+            started.elapsed()
+        );
+        let msg = e.to_string();
+        assert!(msg.contains("(1000000 bytes)"), "{}", &msg[..200]);
+        assert!(msg.len() < 4096, "{} bytes", msg.len());
+        // A short typo still gets its suggestion.
+        let e = validate(&[criterion("max_tilt_dge")]).unwrap_err();
+        assert!(e.to_string().contains("did you mean `max_tilt_deg`"), "{e}");
+    }
 }

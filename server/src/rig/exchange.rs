@@ -111,6 +111,28 @@ pub struct RealtimeSetup {
     pub core_isolated: bool,
 }
 
+/// Fault frames a run records from its DUT; past this many only a note says more came. A DUT
+/// that sends nothing but faults must not grow the run's record with the line rate.
+pub(super) const MAX_FAULTS_RECORDED: usize = 1000;
+
+/// Records a fault frame the DUT sent at rig time `t`, up to [`MAX_FAULTS_RECORDED`].
+pub(super) fn record_fault(
+    faults: &mut Vec<(f64, String)>,
+    t: f64,
+    fault: &wiprig_protocol::Fault,
+) {
+    match faults.len() {
+        n if n < MAX_FAULTS_RECORDED => {
+            faults.push((t, format!("{:?} (detail {})", fault.code, fault.detail)))
+        }
+        n if n == MAX_FAULTS_RECORDED => faults.push((
+            t,
+            format!("more faults followed; only the first {MAX_FAULTS_RECORDED} are recorded"),
+        )),
+        _ => {}
+    }
+}
+
 /// A rig-side frame counter: the header seq of everything the rig sends.
 pub(super) struct Tx<'a> {
     pub(super) link: &'a mut dyn Link,
@@ -515,12 +537,12 @@ impl Recorder {
     }
 }
 
-/// The staircase steps of a script as metric windows, clipped to the run.
+/// The staircase steps of a script as metric windows, clipped to the run: only the steps that
+/// start within it are built (validation bounds how many, `spec::MAX_STEP_STATS`).
 fn staircase_windows(script: &DisturbanceScript, duration_s: f64) -> Vec<StepWindow> {
     script
-        .staircase_steps()
+        .staircase_steps(duration_s)
         .into_iter()
-        .filter(|s| s.start_s < duration_s)
         .map(|s| StepWindow {
             start_s: s.start_s,
             end_s: Some(s.end_s.unwrap_or(duration_s).min(duration_s)),

@@ -204,6 +204,11 @@ impl FaultSpec {
     }
 }
 
+/// Most faults one scenario may inject. The injector walks every fault several times per
+/// period (sensors, actuator, link, power, delay) whether it is active or not, so the count is
+/// a per-sample cost: 64 is far beyond a fault campaign's handful and keeps it small.
+pub const MAX_FAULTS: usize = 64;
+
 /// Longest reply delay the delay line holds (periods).
 pub const MAX_DELAY_PERIODS: usize = 1000;
 

@@ -4,13 +4,20 @@
 
 pub use super::exchange::{FirmwareIdentity, RealtimeSetup, RigError, RunEnd, RunResult};
 
-use super::exchange::{Bench, MAX_CALIBRATION_S, Outcome, Recorder, Tx};
+use super::exchange::{Bench, MAX_CALIBRATION_S, Outcome, Recorder, Tx, record_fault};
 use super::link::{Link, LinkError};
 use super::metrics::TimingMetrics;
 use super::spec::CampaignSpec;
 use super::tap::RunTap;
 use std::time::Duration;
-use wiprig_protocol::{ActuatorFrame, Command, Fault, Message, StatusFlags};
+use wiprig_protocol::{ActuatorFrame, Command, Message, StatusFlags};
+
+/// How long (wall time) the rig may wait in a row for replies that never come before the run
+/// ends as link-lost. Without it a DUT that never answers (or a real link whose every frame is
+/// corrupted) would hold a worker for steps x reply timeout: at 600 s and 10 kHz with a 1 s
+/// timeout, 69 days. Wall time, not a count of frames: a simulated link reports a lost reply at
+/// once, so a scripted stretch of lost frames costs nothing and is never cut short.
+pub const MAX_SILENCE: Duration = Duration::from_secs(10);
 
 /// Runs scenario `index` of `spec` over `link` in lockstep.
 pub fn run(spec: &CampaignSpec, index: usize, link: &mut dyn Link) -> Result<RunResult, RigError> {
@@ -38,6 +45,8 @@ pub fn run_tapped(
     let mut sent = 0u64;
     let mut end = RunEnd::Completed;
     let mut k = 0usize;
+    // Frames in a row whose reply never came, and the wall time spent waiting for them.
+    let (mut silent, mut silent_wait) = (0u64, Duration::ZERO);
     while k < bench.steps {
         let t = k as f64 * bench.dt;
         if rec.stop_requested() {
@@ -60,6 +69,7 @@ pub fn run_tapped(
         }
         let frame = bench.sensor_frame(t, rig_time_us);
         let dropped = bench.link_faults(t, tx.link);
+        let waiting = std::time::Instant::now();
         let reply = if dropped {
             // The frame never reaches the DUT; its seq is used up, as a lost frame's would be.
             tx.seq = tx.seq.wrapping_add(1);
@@ -81,6 +91,22 @@ pub fn run_tapped(
                 break;
             }
         };
+        if reply.is_some() || dropped {
+            (silent, silent_wait) = (0, Duration::ZERO);
+        } else {
+            silent += 1;
+            silent_wait += waiting.elapsed();
+            if silent_wait >= MAX_SILENCE {
+                end = RunEnd::LinkLost {
+                    at_s: t,
+                    message: format!(
+                        "the DUT answered none of the last {silent} frames ({:.1} s of silence)",
+                        silent_wait.as_secs_f64()
+                    ),
+                };
+                break;
+            }
+        }
         if let Some(a) = reply {
             if !started {
                 if !a.status.contains(StatusFlags::RUNNING) {
@@ -149,9 +175,7 @@ fn await_reply(
         match frame.message {
             Message::ActuatorFrame(a) if frame.seq == seq => return Ok(Some(a)),
             Message::ActuatorFrame(_) => timing.late_replies += 1,
-            Message::Fault(Fault { code, detail }) => {
-                faults.push((t, format!("{code:?} (detail {detail})")))
-            }
+            Message::Fault(fault) => record_fault(faults, t, &fault),
             _ => {}
         }
         if left.is_zero() {

@@ -11,6 +11,7 @@
 use super::cpu_latency::CpuLatencyRequest;
 use super::exchange::{
     Bench, MAX_CALIBRATION_S, Outcome, RealtimeSetup, Recorder, RigError, RunEnd, RunResult, Tx,
+    record_fault,
 };
 use super::isolation::CoreIsolation;
 use super::link::Link;
@@ -19,7 +20,7 @@ use super::spec::CampaignSpec;
 use super::tap::RunTap;
 use super::timing::LatencyHistogram;
 use std::time::{Duration, Instant};
-use wiprig_protocol::{ActuatorFrame, Command, Fault, Message, StatusFlags};
+use wiprig_protocol::{ActuatorFrame, Command, Message, StatusFlags};
 
 /// How long before a deadline the loop stops sleeping and spins (at most; see [`spin_window`]).
 const SPIN_WINDOW: Duration = Duration::from_micros(200);
@@ -456,9 +457,7 @@ fn drain(
                     *held = newer;
                 }
             }
-            Message::Fault(Fault { code, detail }) => {
-                faults.push((t, format!("{code:?} (detail {detail})")))
-            }
+            Message::Fault(fault) => record_fault(faults, t, &fault),
             _ => {}
         }
     }

@@ -4,11 +4,12 @@
 //! else.
 
 use super::criteria::Criterion;
-use super::faults::FaultSpec;
+use super::faults::{FaultSpec, MAX_FAULTS};
 use super::link::LinkKind;
 use super::sweep::SweepSpec;
 use serde::{Deserialize, Serialize};
 use wiprig_firmware::controller::ObserverChoice;
+use wiprig_plant_emulator::disturbance::MAX_DESCRIPTION_BYTES;
 use wiprig_plant_emulator::{Params, PlantConfig, ScriptSpec, SensorConfig};
 use wiprig_protocol::{Configure, DeadZone, ObserverKind};
 
@@ -281,6 +282,75 @@ fn default_link() -> LinkKind {
 /// Longest scenario accepted (s): an hour at 1 kHz is 3.6 M samples per channel.
 const MAX_DURATION_S: f64 = 3600.0;
 
+/// Longest campaign or scenario name (bytes, UTF-8). A name is copied into every run's label,
+/// record and spec, so a sweep multiplies it; 200 bytes is a descriptive name with room.
+pub const MAX_NAME_BYTES: usize = 200;
+
+/// Most staircase step statistics one run keeps: the steps that start within the run, once
+/// for the whole run and once more per distinct criterion window (each window has its own
+/// accumulator). Every sample is checked against each of them, and the whole run's are stored
+/// with its metrics, so they are bounded here rather than by a staircase's `count` (which may
+/// say 4294967295): the paper's staircase has 6 steps, and a step every 4 s for an hour is 900.
+pub const MAX_STEP_STATS: u64 = 1024;
+
+/// `value` fits in `max` bytes, or an error naming `field`.
+fn check_len(field: impl Into<String>, value: &str, max: usize) -> Result<(), SpecError> {
+    if value.len() <= max {
+        return Ok(());
+    }
+    Err(bad(
+        field,
+        format!("{} bytes, longer than the {max} allowed", value.len()),
+    ))
+}
+
+/// The field path of a disturbance error, as precise as the error is
+/// (`scenarios[0].disturbance.segments[2].count`).
+fn disturbance_field(path: &str, e: &wiprig_plant_emulator::DisturbanceError) -> String {
+    let mut field = format!("{path}.disturbance");
+    if let Some(i) = e.segment {
+        field.push_str(&format!(".segments[{i}]"));
+    }
+    if let Some(f) = &e.field {
+        field.push('.');
+        field.push_str(f);
+    }
+    field
+}
+
+/// Refuses a scenario whose staircases would make the run keep more than [`MAX_STEP_STATS`]
+/// step statistics. Counted from the script without building a step.
+fn check_step_stats(
+    path: &str,
+    scenario: &ScenarioSpec,
+    script: &wiprig_plant_emulator::DisturbanceScript,
+) -> Result<(), SpecError> {
+    let mut steps = 0u64;
+    for (segment, n) in script.staircase_step_counts(scenario.duration_s) {
+        steps += u64::from(n);
+        if steps > MAX_STEP_STATS {
+            return Err(bad(
+                format!("{path}.disturbance.segments[{segment}].count"),
+                format!(
+                    "the staircases have {steps} or more steps within the run's {} s, more than the {MAX_STEP_STATS} a run measures: lower `count` or lengthen `interval_s`",
+                    scenario.duration_s
+                ),
+            ));
+        }
+    }
+    let windows = super::criteria::windows(&scenario.criteria).len() as u64;
+    let kept = steps.saturating_mul(1 + windows);
+    if kept > MAX_STEP_STATS {
+        return Err(bad(
+            format!("{path}.criteria"),
+            format!(
+                "{windows} distinct criterion windows each measure the run's {steps} staircase steps again: {kept} step statistics, more than the {MAX_STEP_STATS} a run keeps"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl CampaignSpec {
     /// Parses and validates a campaign file.
     pub fn from_json(text: &str) -> Result<Self, SpecError> {
@@ -338,6 +408,10 @@ impl CampaignSpec {
         if self.name.trim().is_empty() {
             return Err(bad("name", "must not be empty"));
         }
+        check_len("name", &self.name, MAX_NAME_BYTES)?;
+        if let Some(d) = &self.description {
+            check_len("description", d, MAX_DESCRIPTION_BYTES)?;
+        }
         self.plant.config()?;
         if !(1..=20_000).contains(&self.timing.rate_hz) {
             return Err(bad(
@@ -345,8 +419,13 @@ impl CampaignSpec {
                 format!("must be in 1..=20000, got {}", self.timing.rate_hz),
             ));
         }
-        if self.timing.reply_timeout_ms == 0 {
-            return Err(bad("timing.reply_timeout_ms", "must be > 0"));
+        // The longest wait one lost reply may cost; a DUT silent for longer than the lockstep
+        // loop's silence limit ends the run anyway.
+        if !(1..=10_000).contains(&self.timing.reply_timeout_ms) {
+            return Err(bad(
+                "timing.reply_timeout_ms",
+                format!("must be in 1..=10000, got {}", self.timing.reply_timeout_ms),
+            ));
         }
         if self.timing.mode == TimingMode::Realtime && self.timing.rate_hz > 10_000 {
             return Err(bad(
@@ -363,11 +442,14 @@ impl CampaignSpec {
         if self.scenarios.is_empty() {
             return Err(bad("scenarios", "at least one scenario is needed"));
         }
+        // From the sizes alone, before any scenario is looked at or any run expanded.
+        super::sweep::run_count(self)?;
         for (i, s) in self.scenarios.iter().enumerate() {
             let path = format!("scenarios[{i}]");
             if s.name.trim().is_empty() {
                 return Err(bad(format!("{path}.name"), "must not be empty"));
             }
+            check_len(format!("{path}.name"), &s.name, MAX_NAME_BYTES)?;
             if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= MAX_DURATION_S) {
                 return Err(bad(
                     format!("{path}.duration_s"),
@@ -395,16 +477,115 @@ impl CampaignSpec {
                     format!("must be in [0, 100], got {}", s.push_scale),
                 ));
             }
+            if s.faults.len() > MAX_FAULTS {
+                return Err(bad(
+                    format!("{path}.faults"),
+                    format!(
+                        "{} faults, more than the {MAX_FAULTS} a scenario may inject",
+                        s.faults.len()
+                    ),
+                ));
+            }
             for (j, f) in s.faults.iter().enumerate() {
                 f.validate(&self.link)
                     .map_err(|reason| bad(format!("{path}.faults[{j}]"), reason))?;
             }
-            s.disturbance
-                .build()
-                .map_err(|e| bad(format!("{path}.disturbance"), e.to_string()))?;
+            let script = (s.disturbance.build())
+                .map_err(|e| bad(disturbance_field(&path, &e), e.to_string()))?;
             super::criteria::validate(&s.criteria)
                 .map_err(|e| bad(format!("{path}.criteria"), e.to_string()))?;
+            check_step_stats(&path, s, &script)?;
         }
-        Ok(())
+        super::sweep::check_planned_size(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A one-scenario campaign; `scenario` is spliced into the scenario object.
+    fn with_scenario(scenario: &str) -> Result<CampaignSpec, SpecError> {
+        CampaignSpec::from_json(&format!(
+            r#"{{"name": "c", "link": "in-process",
+                "scenarios": [{{"name": "s", "duration_s": 0.2{scenario}}}]}}"#
+        ))
+    }
+
+    fn staircase(interval_s: f64, count: u32) -> String {
+        format!(
+            r#", "disturbance": [{{"type": "staircase", "start_s": 0, "mass_per_step_kg": 0.5,
+                "interval_s": {interval_s}, "count": {count}}}]"#
+        )
+    }
+
+    #[test]
+    fn a_staircase_counts_only_the_steps_within_the_run() {
+        // 2^32 - 1 steps, one of which starts within the 0.2 s: fine.
+        with_scenario(&staircase(1.0, u32::MAX)).unwrap();
+        // All of them within the run: refused, naming the staircase's count.
+        let e = with_scenario(&staircase(1e-9, u32::MAX)).unwrap_err();
+        assert_eq!(e.field, "scenarios[0].disturbance.segments[0].count", "{e}");
+        // 200 steps in the run, measured in the whole run and in 4 windows: 1000, fine; in 5
+        // windows: 1200, refused naming the criteria.
+        let windows = |n: usize| {
+            let list: Vec<String> = (0..n)
+                .map(|i| {
+                    format!(
+                        r#"{{"metric": "samples", "op": ">", "limit": 0, "window": {{"from_s": {}}}}}"#,
+                        0.01 * i as f64
+                    )
+                })
+                .collect();
+            format!(r#", "criteria": [{}]"#, list.join(","))
+        };
+        let stairs = staircase(1e-3, u32::MAX);
+        with_scenario(&format!("{stairs}{}", windows(4))).unwrap();
+        let e = with_scenario(&format!("{stairs}{}", windows(5))).unwrap_err();
+        assert_eq!(e.field, "scenarios[0].criteria", "{e}");
+        assert!(e.reason.contains("1200"), "{e}");
+    }
+
+    #[test]
+    fn counts_and_lengths_are_capped_naming_the_field() {
+        let fault = r#"{"from_s": 0, "to_s": 0.1, "fault": {"type": "power_loss"}}"#;
+        let faults = |n: usize| format!(r#", "faults": [{}]"#, vec![fault; n].join(","));
+        with_scenario(&faults(MAX_FAULTS)).unwrap();
+        let e = with_scenario(&faults(MAX_FAULTS + 1)).unwrap_err();
+        assert_eq!(e.field, "scenarios[0].faults", "{e}");
+
+        let criteria = |n: usize| {
+            let c = r#"{"metric": "samples", "op": ">", "limit": 0}"#;
+            format!(r#", "criteria": [{}]"#, vec![c; n].join(","))
+        };
+        let e = with_scenario(&criteria(65)).unwrap_err();
+        assert_eq!(e.field, "scenarios[0].criteria", "{e}");
+
+        let long = "n".repeat(MAX_NAME_BYTES + 1);
+        let text =
+            format!(r#"{{"name": "{long}", "scenarios": [{{"name": "s", "duration_s": 1}}]}}"#);
+        assert_eq!(CampaignSpec::from_json(&text).unwrap_err().field, "name");
+        let text =
+            format!(r#"{{"name": "c", "scenarios": [{{"name": "{long}", "duration_s": 1}}]}}"#);
+        let e = CampaignSpec::from_json(&text).unwrap_err();
+        assert_eq!(e.field, "scenarios[0].name");
+        let text = format!(
+            r#"{{"name": "c", "description": "{}", "scenarios": [{{"name": "s", "duration_s": 1}}]}}"#,
+            "d".repeat(MAX_DESCRIPTION_BYTES + 1)
+        );
+        assert_eq!(
+            CampaignSpec::from_json(&text).unwrap_err().field,
+            "description"
+        );
+    }
+
+    #[test]
+    fn a_disturbance_error_names_the_segment_and_field() {
+        let e = with_scenario(r#", "disturbance": [{"type": "step", "start_s": 0, "force_n": 1}, {"type": "step", "start_s": -1, "force_n": 1}]"#)
+            .unwrap_err();
+        assert_eq!(
+            e.field, "scenarios[0].disturbance.segments[1].start_s",
+            "{e}"
+        );
     }
 }

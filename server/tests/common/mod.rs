@@ -227,3 +227,96 @@ pub fn wait_done(server: &Server, id: i64) -> serde_json::Value {
         std::thread::sleep(Duration::from_millis(100));
     }
 }
+
+impl Server {
+    /// The server process's peak resident set so far (`VmHWM` in `/proc/<pid>/status`), bytes.
+    pub fn peak_rss_bytes(&self) -> u64 {
+        let path = format!("/proc/{}/status", self.child.id());
+        let status = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+        let line = status
+            .lines()
+            .find(|l| l.starts_with("VmHWM:"))
+            .unwrap_or_else(|| panic!("no VmHWM in {path}"));
+        let kib: u64 = line
+            .split_whitespace()
+            .nth(1)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("bad line `{line}` in {path}"));
+        kib * 1024
+    }
+}
+
+/// The server's stderr lines, as [`Server::start_logged`] collects them.
+pub type Log = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
+
+impl Server {
+    /// [`Server::start_with`], keeping what the server logs; with `nofile`, the server starts
+    /// with that (soft, hard) `RLIMIT_NOFILE`.
+    pub fn start_logged(
+        db: &std::path::Path,
+        args: &[&str],
+        nofile: Option<(u64, u64)>,
+    ) -> (Server, Log) {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_wiprig"));
+        command
+            .args(["serve", "--bind", "127.0.0.1:0", "--db"])
+            .arg(db)
+            .args(args)
+            .stderr(Stdio::piped());
+        if let Some((soft, hard)) = nofile {
+            use std::os::unix::process::CommandExt;
+            // SAFETY: between fork and exec only setrlimit runs, which is async-signal-safe.
+            unsafe {
+                command.pre_exec(move || {
+                    let limit = libc::rlimit {
+                        rlim_cur: soft as libc::rlim_t,
+                        rlim_max: hard as libc::rlim_t,
+                    };
+                    if libc::setrlimit(libc::RLIMIT_NOFILE, &limit) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
+        }
+        let mut child = command.spawn().expect("spawn wiprig serve");
+        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+        let log = Log::default();
+        let addr = loop {
+            let line = lines.next().expect("server output").unwrap();
+            log.lock().unwrap().push(line.clone());
+            if let Some(a) = line.split("http://").nth(1) {
+                break a.split_whitespace().next().unwrap().to_string();
+            }
+        };
+        let sink = log.clone();
+        std::thread::spawn(move || {
+            for line in lines.map_while(Result::ok) {
+                sink.lock().unwrap().push(line);
+            }
+        });
+        (Server { child, addr }, log)
+    }
+}
+
+/// Raises this process's soft `RLIMIT_NOFILE` to its hard limit; the (soft, hard) now in force.
+pub fn raise_own_nofile() -> (u64, u64) {
+    let mut limit = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit/setrlimit only read and write the struct passed.
+    unsafe {
+        assert_eq!(libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit), 0);
+        if limit.rlim_cur < limit.rlim_max {
+            let raised = libc::rlimit {
+                rlim_cur: limit.rlim_max,
+                rlim_max: limit.rlim_max,
+            };
+            if libc::setrlimit(libc::RLIMIT_NOFILE, &raised) == 0 {
+                limit.rlim_cur = limit.rlim_max;
+            }
+        }
+    }
+    (limit.rlim_cur as u64, limit.rlim_max as u64)
+}
