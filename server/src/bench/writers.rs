@@ -17,12 +17,22 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// What one layout gave: run-end times (ms), refused writes, API latencies (ms, sorted).
+/// What one layout gave: run-end times (ms), refused writes, API latencies (ms).
+#[derive(Default)]
 struct Outcome {
     persist_ms: Vec<f64>,
     refused: usize,
     writes: usize,
     api_ms: Vec<f64>,
+}
+
+impl Outcome {
+    fn absorb(&mut self, other: Outcome) {
+        self.persist_ms.extend(other.persist_ms);
+        self.refused += other.refused;
+        self.writes += other.writes;
+        self.api_ms.extend(other.api_ms);
+    }
 }
 
 /// One campaign of `runs` runs stored as the runner stores them; run-end times and refusals.
@@ -93,7 +103,7 @@ async fn measure_layout(
 }
 
 pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
-    let runs = if opts.quick { 4 } else { 12 };
+    let runs = if opts.quick { 4 } else { 24 };
     let mut spec = super::paper_b_hfmc_on();
     spec.link = crate::rig::link::LinkKind::Wire;
     let (_, result) = super::lockstep::time_run(&spec, &spec.link.clone())?;
@@ -107,10 +117,19 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
             single_writer: false,
             ..StoreOptions::default()
         };
-        let single = measure_layout(StoreOptions::default(), "writer", &spec, &result, runs);
-        let single = single.await?;
-        let pooled = measure_layout(pooled, "pooled", &spec, &result, runs).await?;
-        anyhow::Ok((single, pooled))
+        // Twice each, alternating, so that neither layout gets the warmer page cache or the
+        // quieter minute; the samples of both rounds are pooled.
+        let mut single = Outcome::default();
+        let mut shared = Outcome::default();
+        for _ in 0..2 {
+            let one = measure_layout(StoreOptions::default(), "writer", &spec, &result, runs);
+            single.absorb(one.await?);
+            let one = measure_layout(pooled.clone(), "pooled", &spec, &result, runs);
+            shared.absorb(one.await?);
+        }
+        single.api_ms.sort_by(f64::total_cmp);
+        shared.api_ms.sort_by(f64::total_cmp);
+        anyhow::Ok((single, shared))
     })?;
     let note = |o: &Outcome| {
         format!(
@@ -132,8 +151,8 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         .vs_faster("shared pool, ms", median(pooled.persist_ms.clone()))
         .target(Target::AtMost(20.0))
         .note(format!(
-            "{runs} 60 s runs per campaign, 7 chunks each streamed while it runs; one writer: {}; \
-             shared pool: {}",
+            "{runs} 60 s runs per campaign, twice per layout alternating, 7 chunks each streamed \
+             while it runs; one writer: {}; shared pool: {}",
             note(&single),
             note(&pooled)
         )),
