@@ -1,6 +1,7 @@
 //! The rig engine: links to the DUT, the lockstep loop, metrics and criteria, campaign specs and
 //! presets. Usable without the HTTP server (`wiprig run`).
 
+pub mod budget;
 pub mod campaign;
 mod cpu_latency;
 pub mod criteria;
