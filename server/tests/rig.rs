@@ -347,3 +347,29 @@ fn a_lockstep_dut_that_falls_silent_ends_the_run_as_link_lost_after_the_silence_
     assert!(*at_s > 1.0 && *at_s < 3.0, "{at_s}");
     assert!(took >= MAX_SILENCE && took < MAX_SILENCE * 2, "{took:?}");
 }
+
+/// FNV-1a over every sample's bit pattern, channel by channel.
+fn series_digest(r: &RunResult) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for channel in wiprig_server::rig::series::CHANNELS {
+        for v in r.series.channel(channel).unwrap() {
+            for b in v.to_bits().to_le_bytes() {
+                h ^= u64::from(b);
+                h = h.wrapping_mul(0x100_0000_01b3);
+            }
+        }
+    }
+    h
+}
+
+#[test]
+fn lockstep_series_are_bit_for_bit_those_of_the_recorded_digest() {
+    // Recorded from the lockstep loop before real-time runs got a timing budget and stall
+    // handling: those changes must not move a single bit of a lockstep run.
+    let spec = short_hfmc_on(LinkKind::Wire);
+    let r = run_scenario(&spec, 0).unwrap();
+    assert_eq!(r.series.len(), 6000);
+    assert_eq!(series_digest(&r), GOLDEN_DIGEST, "{:#x}", series_digest(&r));
+}
+
+const GOLDEN_DIGEST: u64 = 0x1f72_88d5_fcad_6000;
