@@ -230,11 +230,20 @@ fn a_realtime_run_on_the_pty_link_completes_and_reports_its_timing() {
     let r = run_scenario(&spec, 0).unwrap();
     assert!(matches!(r.end, RunEnd::Completed), "{:?}", r.end);
     assert_eq!(r.series.len(), 3000);
-    assert!(
-        r.metrics.tilt_bound_held,
-        "max tilt {}",
-        r.metrics.max_tilt_rad
-    );
+    // The controller holds the bound unless the host stalled the rig past its budget: then
+    // the run is invalid, naming the stall, and never a controller failure.
+    match r.verdict() {
+        wiprig_server::rig::lockstep::RunVerdict::Invalid => {
+            let why = r.invalid.as_deref().unwrap();
+            assert!(why.contains("late at t =") || why.contains("overran"), "{why}");
+            eprintln!("note: the host stalled the rig: {why}");
+        }
+        _ => assert!(
+            r.metrics.tilt_bound_held,
+            "max tilt {}",
+            r.metrics.max_tilt_rad
+        ),
+    }
     let t = &r.timing;
     for (name, v) in [
         ("period_jitter_p50_us", t.period_jitter_p50_us),

@@ -1,7 +1,9 @@
 //! Command-line interface. Parsing is clap's; each subcommand lives in its own module and
-//! returns `anyhow::Result` (the binary's edge), mapped here to exit codes 0/1/2.
+//! returns `anyhow::Result` (the binary's edge), mapped here to the exit codes in
+//! [`EXIT_CODES`].
 
 mod bench;
+mod check_host;
 mod design;
 mod model;
 mod run;
@@ -14,9 +16,17 @@ use std::path::Path;
 use std::process::ExitCode;
 use wiprig_plant_emulator::Params;
 
+/// The exit codes every subcommand keeps to, shown under `--help`.
+pub const EXIT_CODES: &str = "Exit codes:
+  0  success (`run`: every run passed)
+  1  `run`: a run failed (a criterion, or the link to the DUT)
+  2  error: bad input, a run that could not be carried out, I/O
+  3  `run`: no run failed, but in at least one the rig broke its own timing budget
+     (a real-time run whose loop stalled): the DUT was not judged there";
+
 /// Hardware-in-the-loop test rig for a wheeled inverted pendulum balancing controller.
 #[derive(Debug, Parser)]
-#[command(name = "wiprig", version, about)]
+#[command(name = "wiprig", version, about, after_help = EXIT_CODES)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -30,7 +40,8 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Design the controller (LQR, discrete LQR, observer) and print gains as JSON or a C header.
     Design(design::DesignArgs),
-    /// Run a campaign file or a preset on the rig and judge it (exit 0 pass, 1 fail, 2 error).
+    /// Run a campaign file or a preset on the rig and judge it (exit 0 pass, 1 fail, 2 error,
+    /// 3 invalid: the rig broke its timing budget).
     Run(run::RunArgs),
     /// List the built-in presets.
     Presets,
@@ -38,6 +49,9 @@ enum Command {
     Serve(serve::ServeArgs),
     /// Measure the performance figures next to their baselines (targets reported, not enforced).
     Bench(bench::BenchArgs),
+    /// Measure the timing this host gives a real-time loop and the highest rate within the rig's
+    /// budget (exit 0 when the check ran, whatever the verdict; 2 error).
+    CheckHost(check_host::CheckHostArgs),
 }
 
 /// Runs the CLI and returns the process exit code.
@@ -59,6 +73,7 @@ pub fn main() -> ExitCode {
             return match run::run(&args) {
                 Ok(run::Outcome::AllPassed) => ExitCode::SUCCESS,
                 Ok(run::Outcome::SomeFailed) => ExitCode::from(1),
+                Ok(run::Outcome::SomeInvalid) => ExitCode::from(3),
                 Err(e) => {
                     eprintln!("wiprig: error: {e:#}");
                     ExitCode::from(2)
@@ -71,6 +86,7 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => serve::run(&args),
         Command::Design(args) => design::run(&args),
         Command::Bench(args) => bench::run(&args),
+        Command::CheckHost(args) => check_host::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,7 +3,7 @@
 
 use crate::rig::campaign::{self, PlannedResult};
 use crate::rig::link::LinkKind;
-use crate::rig::lockstep::RunEnd;
+use crate::rig::lockstep::{RunEnd, RunResult, RunVerdict};
 use crate::rig::presets;
 use crate::rig::spec::{CampaignSpec, TimingMode};
 use anyhow::Context;
@@ -13,6 +13,7 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(after_help = super::EXIT_CODES)]
 pub struct RunArgs {
     /// A campaign file (JSON) or a preset name (`wiprig presets` lists them).
     campaign: String,
@@ -46,10 +47,15 @@ pub struct RunArgs {
     csv_dir: Option<PathBuf>,
 }
 
-/// Outcome for the exit code.
+/// Outcome for the exit code (an error is the `Err` of [`run`]: exit 2).
 pub enum Outcome {
+    /// Exit 0: every run passed.
     AllPassed,
+    /// Exit 1: a run failed (its criteria, or its link).
     SomeFailed,
+    /// Exit 3: no run failed, but in at least one the rig broke its own timing budget, so the
+    /// DUT was not judged there.
+    SomeInvalid,
 }
 
 fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
@@ -64,6 +70,9 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
                     names.join(", ")
                 )
             })?;
+            // The same refusal the server makes: a key named twice means different things to
+            // different parsers.
+            crate::json_strict::check_unique_keys(&text).with_context(|| args.campaign.clone())?;
             CampaignSpec::from_json(&text).with_context(|| args.campaign.clone())?
         }
     };
@@ -99,8 +108,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     let workers = args.workers.unwrap_or_else(|| campaign::max_workers(&spec));
     let results = campaign::run_campaign(&spec, workers, |done, total, (plan, r)| {
         let status = match r {
-            Ok(r) if r.passed => "pass",
-            Ok(_) => "FAIL",
+            Ok(r) => verdict_word(r),
             Err(_) => "ERROR",
         };
         if progress {
@@ -132,16 +140,26 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     if let Some((plan, Err(e))) = results.iter().find(|(_, r)| r.is_err()) {
         anyhow::bail!("run {} could not be carried out: {e}", plan.label);
     }
-    Ok(
-        if results
-            .iter()
-            .all(|(_, r)| r.as_ref().is_ok_and(|r| r.passed))
-        {
-            Outcome::AllPassed
-        } else {
-            Outcome::SomeFailed
-        },
-    )
+    let verdicts: Vec<RunVerdict> = results
+        .iter()
+        .filter_map(|(_, r)| r.as_ref().ok().map(RunResult::verdict))
+        .collect();
+    Ok(if verdicts.contains(&RunVerdict::Fail) {
+        Outcome::SomeFailed
+    } else if verdicts.contains(&RunVerdict::Invalid) {
+        Outcome::SomeInvalid
+    } else {
+        Outcome::AllPassed
+    })
+}
+
+/// The summary's word for a run's verdict: a failure shouts.
+fn verdict_word(r: &RunResult) -> &'static str {
+    match r.verdict() {
+        RunVerdict::Pass => "pass",
+        RunVerdict::Fail => "FAIL",
+        RunVerdict::Invalid => "INVALID",
+    }
 }
 
 fn results_json(spec: &CampaignSpec, results: &[PlannedResult]) -> serde_json::Value {
@@ -152,7 +170,8 @@ fn results_json(spec: &CampaignSpec, results: &[PlannedResult]) -> serde_json::V
                 "name": format!("{}/{}", spec.name, r.scenario),
                 "scenario": r.scenario,
                 "sweep": plan.values,
-                "verdict": if r.passed { "pass" } else { "fail" },
+                "verdict": r.verdict().as_str(),
+                "invalid": r.invalid,
                 "end": r.end,
                 "metrics": r.metrics,
                 "criteria": r.criteria,
@@ -160,6 +179,7 @@ fn results_json(spec: &CampaignSpec, results: &[PlannedResult]) -> serde_json::V
                 "firmware": r.firmware,
                 "faults": r.faults,
                 "realtime": r.realtime,
+                "budget": r.budget,
                 "seed": r.seed,
                 "link": r.link,
             }),
@@ -183,7 +203,7 @@ fn summary_table(results: &[PlannedResult]) -> String {
                     .filter(|v| !v.passed)
                     .map(|v| v.message.clone())
                     .collect();
-                let verdict = if r.passed { "pass" } else { "FAIL" };
+                let verdict = verdict_word(r);
                 let end = match &r.end {
                     RunEnd::Completed => String::new(),
                     RunEnd::LinkLost { at_s, message } => {
@@ -200,10 +220,10 @@ fn summary_table(results: &[PlannedResult]) -> String {
                     r.metrics.max_tilt_deg,
                     r.metrics.final_phi_rad,
                     r.metrics.fd_error_rms_n,
-                    if failed.is_empty() {
-                        format!("{} passed", r.criteria.len())
-                    } else {
-                        failed.join("; ")
+                    match &r.invalid {
+                        Some(why) => format!("not judged: {why}"),
+                        None if failed.is_empty() => format!("{} passed", r.criteria.len()),
+                        None => failed.join("; "),
                     },
                     end
                 ));
@@ -221,14 +241,33 @@ fn xml_escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// JUnit XML: a testsuite per campaign, a testcase per run and one per criterion.
+/// JUnit XML: a testsuite per campaign, a testcase per run and one per criterion. An invalid
+/// run is an `<error>` (the rig's fault, not the DUT's) and its criteria are `<skipped>`: they
+/// were not judged.
 fn junit_xml(spec: &CampaignSpec, results: &[PlannedResult]) -> String {
     let mut cases = String::new();
-    let (mut tests, mut failures, mut errors) = (0, 0, 0);
+    let (mut tests, mut failures, mut errors, mut skipped) = (0, 0, 0, 0);
     for (plan, r) in results {
         let class = xml_escape(&format!("{}.{}", spec.name, plan.label));
         tests += 1;
         match r {
+            Ok(r) if r.invalid.is_some() => {
+                errors += 1;
+                let time = r.metrics.duration_s;
+                let why = r.invalid.as_deref().unwrap_or_default();
+                cases.push_str(&format!(
+                    "  <testcase classname=\"{class}\" name=\"run\" time=\"{time}\"><error type=\"invalid\" message=\"{}\"/></testcase>\n",
+                    xml_escape(&format!("invalid, the DUT was not judged: {why}"))
+                ));
+                for v in &r.criteria {
+                    tests += 1;
+                    skipped += 1;
+                    let name = xml_escape(&format!("{} {} {}", v.metric, v.op, v.limit));
+                    cases.push_str(&format!(
+                        "  <testcase classname=\"{class}\" name=\"{name}\"><skipped message=\"not judged: the rig broke its timing budget\"/></testcase>\n"
+                    ));
+                }
+            }
             Ok(r) => {
                 let time = r.metrics.duration_s;
                 if r.passed {
@@ -273,7 +312,7 @@ fn junit_xml(spec: &CampaignSpec, results: &[PlannedResult]) -> String {
         }
     }
     format!(
-        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuite name=\"{}\" tests=\"{tests}\" failures=\"{failures}\" errors=\"{errors}\">\n{cases}</testsuite>\n",
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuite name=\"{}\" tests=\"{tests}\" failures=\"{failures}\" errors=\"{errors}\" skipped=\"{skipped}\">\n{cases}</testsuite>\n",
         xml_escape(&spec.name)
     )
 }

@@ -56,6 +56,16 @@ pub fn default_max_stall_s(lambda: f64) -> f64 {
     }
 }
 
+/// The unstable open-loop pole of the plant with `params` (1/s; 0 when it has none): the rate
+/// at which a held command lets the tilt run away.
+pub fn unstable_pole(params: &wiprig_plant_emulator::Params) -> f64 {
+    wiprig_plant_emulator::linearize::Linearization::analytic(params)
+        .open_loop_poles()
+        .and_then(|poles| poles.iter().map(|p| p.re).reduce(f64::max))
+        .unwrap_or(0.0)
+        .max(0.0)
+}
+
 /// The budget a run is held to, resolved from its spec and its plant.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TimingBudget {
@@ -64,6 +74,24 @@ pub struct TimingBudget {
     pub on_budget: OnBudget,
     /// The unstable pole the stall default came from (1/s).
     pub unstable_pole: f64,
+}
+
+impl TimingBudget {
+    /// The spec's values where it sets them, else the defaults for a plant whose unstable pole
+    /// is `unstable_pole`.
+    pub fn resolve(
+        max_stall_ms: Option<f64>,
+        max_overrun_rate: Option<f64>,
+        on_budget: OnBudget,
+        unstable_pole: f64,
+    ) -> Self {
+        Self {
+            max_stall_ms: max_stall_ms.unwrap_or_else(|| default_max_stall_s(unstable_pole) * 1e3),
+            max_overrun_rate: max_overrun_rate.unwrap_or(DEFAULT_MAX_OVERRUN_RATE),
+            on_budget,
+            unstable_pole,
+        }
+    }
 }
 
 /// One stall of the rig's loop: it woke `late_ms` after the deadline of the period at `at_s`
@@ -91,6 +119,17 @@ pub enum Breach {
     },
 }
 
+/// A lateness for people: ms to a tenth, below a millisecond in us.
+fn duration_words(ms: f64) -> String {
+    if ms >= 1.0 {
+        format!("{ms:.1} ms")
+    } else if ms >= 0.001 {
+        format!("{:.0} us", ms * 1e3)
+    } else {
+        format!("{:.0} ns", ms * 1e6)
+    }
+}
+
 impl std::fmt::Display for Breach {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -100,7 +139,9 @@ impl std::fmt::Display for Breach {
                 budget_ms,
             } => write!(
                 f,
-                "the rig's loop woke {late_ms:.1} ms late at t = {at_s:.2} s (budget {budget_ms:.1} ms)"
+                "the rig's loop woke {} late at t = {at_s:.2} s (budget {})",
+                duration_words(*late_ms),
+                duration_words(*budget_ms)
             ),
             Breach::OverrunRate {
                 overruns,
@@ -203,6 +244,14 @@ impl BudgetWatch {
         self.breach.is_some() && self.budget.on_budget == OnBudget::Abort
     }
 
+    /// The breach, as words (empty when there is none).
+    pub fn report_breach(&self) -> String {
+        self.breach
+            .as_ref()
+            .map(ToString::to_string)
+            .unwrap_or_default()
+    }
+
     pub fn overruns(&self) -> u64 {
         self.overruns
     }
@@ -244,6 +293,18 @@ mod tests {
     }
 
     #[test]
+    fn the_reference_plant_gives_the_documented_budget() {
+        let params = wiprig_plant_emulator::Params::reference();
+        let pole = unstable_pole(&params);
+        assert!((pole - 3.318).abs() < 1e-3, "{pole}");
+        let b = TimingBudget::resolve(None, None, OnBudget::Invalidate, pole);
+        assert!((b.max_stall_ms - 20.4).abs() < 0.05, "{}", b.max_stall_ms);
+        assert_eq!(b.max_overrun_rate, DEFAULT_MAX_OVERRUN_RATE);
+        let set = TimingBudget::resolve(Some(5.0), Some(0.5), OnBudget::Abort, pole);
+        assert_eq!((set.max_stall_ms, set.max_overrun_rate), (5.0, 0.5));
+    }
+
+    #[test]
     fn a_stall_over_budget_is_a_breach_that_names_its_time_and_length() {
         let mut w = BudgetWatch::new(budget(OnBudget::Invalidate), 10_000);
         assert!(!w.woke(1.0, 0.012, 11));
@@ -266,7 +327,13 @@ mod tests {
         }
         assert!(w.woke(11.0, 0.0015, 1));
         assert!(w.must_abort());
-        assert!(w.report().breach.unwrap().to_string().contains("11 of 1000"));
+        assert!(
+            w.report()
+                .breach
+                .unwrap()
+                .to_string()
+                .contains("11 of 1000")
+        );
     }
 
     #[test]

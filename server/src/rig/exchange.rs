@@ -1,6 +1,7 @@
 //! What both loops share: the rig side of the handshake, the run's setup (plant, sensors,
 //! script) and its recorder (metrics, windows, series), and the result types.
 
+use super::budget::{BudgetReport, OnBudget};
 use super::criteria::{self, Verdict};
 use super::faults::FaultInjector;
 use super::link::{Link, LinkError};
@@ -87,8 +88,46 @@ pub struct RunResult {
     pub faults: Vec<(f64, String)>,
     /// What the real-time loop got from the OS (None for lockstep runs).
     pub realtime: Option<RealtimeSetup>,
+    /// The rig's own timing against its budget: stalls and any breach (None for lockstep
+    /// runs, which have no clock to keep).
+    pub budget: Option<BudgetReport>,
+    /// Why the DUT was not judged: the rig broke its timing budget. `passed` is then what the
+    /// criteria said, and it counts for nothing.
+    pub invalid: Option<String>,
+    /// The host facts a real-time run ran under (scheduling rights, kernel, governor).
+    pub host: Option<serde_json::Value>,
     #[serde(skip)]
     pub series: Series,
+}
+
+/// A run's overall verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunVerdict {
+    Pass,
+    Fail,
+    /// The rig broke its own budget: the controller was not judged.
+    Invalid,
+}
+
+impl RunVerdict {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunVerdict::Pass => "pass",
+            RunVerdict::Fail => "fail",
+            RunVerdict::Invalid => "invalid",
+        }
+    }
+}
+
+impl RunResult {
+    pub fn verdict(&self) -> RunVerdict {
+        match (&self.invalid, self.passed) {
+            (Some(_), _) => RunVerdict::Invalid,
+            (None, true) => RunVerdict::Pass,
+            (None, false) => RunVerdict::Fail,
+        }
+    }
 }
 
 /// Scheduling the real-time loop asked for and what it got; stored with the run because the
@@ -423,6 +462,7 @@ pub(super) struct Outcome {
     pub(super) firmware: FirmwareIdentity,
     pub(super) faults: Vec<(f64, String)>,
     pub(super) realtime: Option<RealtimeSetup>,
+    pub(super) budget: Option<BudgetReport>,
 }
 
 /// Metrics (whole run and per criterion window) and the series, fed once per sample.
@@ -502,6 +542,7 @@ impl Recorder {
             firmware,
             faults,
             realtime,
+            budget,
         } = outcome;
         if self.tap.live_dropped > 0 || self.tap.chunks_deferred > 0 {
             // Nothing waited for a slow receiver; say what it cost (the stored series is whole
@@ -520,6 +561,13 @@ impl Recorder {
         let verdicts =
             criteria::evaluate(&bench.scenario.criteria, &metrics, &windows, Some(&timing));
         let passed = matches!(end, RunEnd::Completed) && verdicts.iter().all(|v| v.passed);
+        let invalid = budget.as_ref().and_then(|b| {
+            let judged_anyway = b.budget.on_budget == OnBudget::Continue;
+            b.breach
+                .as_ref()
+                .filter(|_| !judged_anyway)
+                .map(|x| x.to_string())
+        });
         RunResult {
             scenario: bench.scenario.name.clone(),
             seed: spec.seed,
@@ -532,6 +580,9 @@ impl Recorder {
             firmware,
             faults,
             realtime,
+            budget,
+            invalid,
+            host: None,
             series: self.series,
         }
     }

@@ -2,7 +2,9 @@
 //! steps the plant by one period and records. Deterministic for a seed on the simulated links
 //! (the DUT runs on the rig's clock), so two runs give bit-identical series.
 
-pub use super::exchange::{FirmwareIdentity, RealtimeSetup, RigError, RunEnd, RunResult};
+pub use super::exchange::{
+    FirmwareIdentity, RealtimeSetup, RigError, RunEnd, RunResult, RunVerdict,
+};
 
 use super::exchange::{Bench, MAX_CALIBRATION_S, Outcome, Recorder, Tx, record_fault};
 use super::link::{Link, LinkError};
@@ -150,6 +152,7 @@ pub fn run_tapped(
             firmware,
             faults,
             realtime: None,
+            budget: None,
         },
     ))
 }

@@ -8,6 +8,7 @@
 //! millisecond late on a loaded VM). Never the async runtime's timer. Where permitted the thread
 //! asks for SCHED_FIFO, locks its memory and pins itself to a core; the run records what it got.
 
+use super::budget::{BudgetWatch, TimingBudget, unstable_pole};
 use super::cpu_latency::CpuLatencyRequest;
 use super::exchange::{
     Bench, MAX_CALIBRATION_S, Outcome, RealtimeSetup, Recorder, RigError, RunEnd, RunResult, Tx,
@@ -283,6 +284,13 @@ fn run_loop(
     let mut held = ActuatorFrame::default();
     let mut started = false;
     let mut overruns = 0u64;
+    let budget = TimingBudget::resolve(
+        spec.timing.max_stall_ms,
+        spec.timing.max_overrun_rate,
+        spec.timing.on_budget,
+        unstable_pole(&bench.params),
+    );
+    let mut watch = BudgetWatch::new(budget, bench.steps as u64);
     let mut sent = 0u64;
     let mut end = RunEnd::Completed;
     let mut k = 0usize;
@@ -317,12 +325,26 @@ fn run_loop(
             break;
         }
         let now = Instant::now();
-        jitter.record(now.duration_since(deadline).as_secs_f64() * 1e6);
-        // Woken after the next deadline: this period's work started a whole period late.
-        if now >= deadline + period {
-            overruns += 1;
+        let late = now.duration_since(deadline);
+        jitter.record(late.as_secs_f64() * 1e6);
+        // Woken after the next deadline: the loop was away (a stall) for `missed` whole
+        // periods. Those periods are not run late, back to back, as a burst of stale frames
+        // the DUT would take for compressed time: the plant moves through them with the held
+        // command (below), and only the current period sends a frame.
+        let missed = (late.as_nanos() / period.as_nanos()) as u64;
+        overruns += missed;
+        tick += 1 + missed as u32;
+        let deadline = deadline + period * missed as u32;
+        if started && watch.woke(t, late.as_secs_f64(), missed) && watch.must_abort() {
+            end = RunEnd::Interrupted {
+                at_s: t,
+                reason: format!(
+                    "aborted: the rig broke its timing budget: {}",
+                    watch.report_breach()
+                ),
+            };
+            break;
         }
-        tick += 1;
         tx.link
             .set_time_us(now.duration_since(epoch).as_micros() as u64);
         let drained = drain(
@@ -348,10 +370,20 @@ fn run_loop(
                 return Err(RigError::NotStarted);
             }
         }
-        if started {
+        let t = if started {
+            // The stall's periods first, with the command the DUT last gave (it had no chance
+            // to give another), then this one's.
+            for _ in 0..(missed as usize).min(bench.steps - k - 1) {
+                bench.advance(k as f64 * bench.dt, &held, &mut rec)?;
+                k += 1;
+            }
+            let t = k as f64 * bench.dt;
             bench.advance(t, &held, &mut rec)?;
             k += 1;
-        }
+            t
+        } else {
+            t
+        };
         if bench.faults.power_lost(t) {
             // No frames while the DUT is without power.
             continue;
@@ -427,6 +459,7 @@ fn run_loop(
     timing.frames_lost = sent.saturating_sub(replies.answered);
     timing.crc_errors = tx.link.decoder_stats().crc_errors;
     timing.set_jitter(&jitter, overruns);
+    debug_assert!(overruns >= watch.overruns());
     timing.set_rtt(&replies.rtt);
     Ok(rec.finish(
         spec,
@@ -437,6 +470,7 @@ fn run_loop(
             firmware,
             faults,
             realtime: Some(setup),
+            budget: Some(watch.report()),
         },
     ))
 }

@@ -3,6 +3,7 @@
 //! (`scenarios[1].duration_s`), because a typo in a test spec must not silently test something
 //! else.
 
+use super::budget::OnBudget;
 use super::criteria::Criterion;
 use super::faults::{FaultSpec, MAX_FAULTS};
 use super::link::LinkKind;
@@ -49,6 +50,16 @@ pub struct TimingSpec {
     /// wake-up latency request of 0, as `cyclictest` makes; costs power, cuts the wake-up
     /// latency of the loop and of the PTY path). Recorded in the run's real-time setup.
     pub idle_poll: bool,
+    /// Real time: the longest single lateness (a stall) the rig's loop may have, in ms. Unset:
+    /// derived from the plant (see `rig::budget`; 20.4 ms for the reference set).
+    pub max_stall_ms: Option<f64>,
+    /// Real time: the share of periods that may overrun or be skipped by stalls (0..=1).
+    /// Unset: 0.01.
+    pub max_overrun_rate: Option<f64>,
+    /// Real time: what a broken budget does to the run: `invalidate` (the default: run on, the
+    /// verdict is `invalid`), `abort` (stop at once, keeping the data; `invalid`) or
+    /// `continue` (judge the DUT anyway; the breach is still recorded).
+    pub on_budget: OnBudget,
 }
 
 impl Default for TimingSpec {
@@ -58,6 +69,9 @@ impl Default for TimingSpec {
             rate_hz: 1000,
             reply_timeout_ms: 1000,
             idle_poll: true,
+            max_stall_ms: None,
+            max_overrun_rate: None,
+            on_budget: OnBudget::Invalidate,
         }
     }
 }
@@ -425,6 +439,22 @@ impl CampaignSpec {
             return Err(bad(
                 "timing.reply_timeout_ms",
                 format!("must be in 1..=10000, got {}", self.timing.reply_timeout_ms),
+            ));
+        }
+        if let Some(ms) = self.timing.max_stall_ms
+            && !(ms.is_finite() && ms > 0.0 && ms <= 10_000.0)
+        {
+            return Err(bad(
+                "timing.max_stall_ms",
+                format!("must be in (0, 10000] ms, got {ms}"),
+            ));
+        }
+        if let Some(rate) = self.timing.max_overrun_rate
+            && !(0.0..=1.0).contains(&rate)
+        {
+            return Err(bad(
+                "timing.max_overrun_rate",
+                format!("must be in [0, 1], got {rate}"),
             ));
         }
         if self.timing.mode == TimingMode::Realtime && self.timing.rate_hz > 10_000 {

@@ -57,11 +57,14 @@ const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id) AS runs_total, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id \
         AND r.status NOT IN ('queued', 'running')) AS runs_finished, \
-     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.verdict = 'pass') AS runs_passed, \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.verdict = 'pass' \
+        AND r.invalid IS NULL) AS runs_passed, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.verdict = 'fail' \
-        AND r.status = 'completed') AS runs_failed, \
+        AND r.status = 'completed' AND r.invalid IS NULL) AS runs_failed, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id \
-        AND r.status IN ('error', 'link_lost', 'interrupted')) AS runs_errored, \
+        AND r.status IN ('error', 'link_lost', 'interrupted') AND r.invalid IS NULL) AS runs_errored, \
+     (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.invalid IS NOT NULL) \
+        AS runs_invalid, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.status = 'cancelled') AS runs_cancelled, \
      (SELECT group_concat(DISTINCT r.firmware_name || ' ' || r.firmware_version) FROM runs r \
         WHERE r.campaign_id = c.id AND r.firmware_name IS NOT NULL) AS firmware \
@@ -69,7 +72,8 @@ const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.
 
 const RUN_SELECT: &str = "SELECT id, campaign_id, ordinal, label, sweep_values, status, verdict, \
      \"end\", run_spec, seed, link, firmware_name, firmware_version, firmware_capabilities, \
-     protocol_version, metrics, timing, realtime, faults, error, started_at, finished_at FROM runs";
+     protocol_version, metrics, timing, realtime, faults, error, started_at, finished_at, \
+     invalid, budget, host FROM runs";
 
 const CAMPAIGN_FILTER: &str = " WHERE (?1 IS NULL OR c.status = ?1) \
      AND (?2 IS NULL OR c.preset = ?2) \
@@ -348,7 +352,8 @@ impl Store {
             "UPDATE runs SET status = ?2, verdict = ?3, \"end\" = ?4, link = ?5, \
                firmware_name = ?6, firmware_version = ?7, firmware_capabilities = ?8, \
                protocol_version = ?9, metrics = ?10, timing = ?11, realtime = ?12, faults = ?13, \
-               error = ?14, started_at = coalesce(started_at, {NOW}), finished_at = {NOW} \
+               error = ?14, invalid = ?15, budget = ?16, host = ?17, \
+               started_at = coalesce(started_at, {NOW}), finished_at = {NOW} \
              WHERE id = ?1 AND status IN ('queued', 'running')"
         ))
         .bind(id)
@@ -371,6 +376,9 @@ impl Store {
         )
         .bind(serde_json::to_string(&result.faults)?)
         .bind(error)
+        .bind(result.invalid.as_deref())
+        .bind(result.budget.as_ref().map(serde_json::to_string).transpose()?)
+        .bind(result.host.as_ref().map(serde_json::to_string).transpose()?)
         .execute(&mut *tx)
         .await?;
         if done.rows_affected() != 1 {

@@ -101,6 +101,8 @@ pub struct CampaignRow {
     pub runs_passed: u64,
     pub runs_failed: u64,
     pub runs_errored: u64,
+    /// Runs the DUT was not judged in: the rig broke its own timing budget.
+    pub runs_invalid: u64,
     /// Runs that never ran (the campaign was cancelled, or the server shut down or crashed).
     pub runs_cancelled: u64,
     /// `name version` of each firmware its runs met (from `HelloAck`), sorted by SQLite.
@@ -160,8 +162,17 @@ pub struct RunRow {
     pub label: String,
     pub sweep_values: Value,
     pub status: RunStatus,
-    /// `Some(true)` pass, `Some(false)` fail, `None` no verdict (not finished, or errored).
+    /// `Some(true)` pass, `Some(false)` fail, `None` no verdict (not finished, errored, or
+    /// invalid).
     pub passed: Option<bool>,
+    /// `pass`, `fail` or `invalid`; `None` until the run finished with a result.
+    pub verdict: Option<&'static str>,
+    /// Why the DUT was not judged (the rig broke its timing budget): the run is `invalid`.
+    pub invalid: Option<String>,
+    /// The rig's timing against its budget: the budget, the worst stalls, the breach.
+    pub budget: Option<Value>,
+    /// The host facts a real-time run ran under.
+    pub host: Option<Value>,
     pub end: Option<Value>,
     pub run_spec: Value,
     pub seed: u64,
@@ -193,6 +204,7 @@ pub(super) struct CampaignRaw {
     runs_passed: i64,
     runs_failed: i64,
     runs_errored: i64,
+    runs_invalid: i64,
     runs_cancelled: i64,
     firmware: Option<String>,
 }
@@ -218,6 +230,7 @@ impl CampaignRaw {
             runs_passed: self.runs_passed as u64,
             runs_failed: self.runs_failed as u64,
             runs_errored: self.runs_errored as u64,
+            runs_invalid: self.runs_invalid as u64,
             runs_cancelled: self.runs_cancelled as u64,
             firmware: self
                 .firmware
@@ -251,6 +264,9 @@ pub(super) struct RunRaw {
     error: Option<String>,
     started_at: Option<String>,
     finished_at: Option<String>,
+    invalid: Option<String>,
+    budget: Option<String>,
+    host: Option<String>,
 }
 
 pub(super) fn corrupt_status(s: &str) -> StoreError {
@@ -285,12 +301,24 @@ impl RunRaw {
                 .status
                 .parse()
                 .map_err(|_| corrupt_status(&self.status))?,
-            passed: match self.verdict.as_deref() {
-                Some("pass") => Some(true),
-                Some("fail") => Some(false),
-                None => None,
-                Some(other) => return Err(StoreError::Corrupt(format!("verdict {other:?}"))),
+            // An invalid run's criteria verdict counts for nothing: it is neither.
+            passed: match (self.verdict.as_deref(), &self.invalid) {
+                (Some(_), Some(_)) | (None, _) => None,
+                (Some("pass"), None) => Some(true),
+                (Some("fail"), None) => Some(false),
+                (Some(other), None) => {
+                    return Err(StoreError::Corrupt(format!("verdict {other:?}")));
+                }
             },
+            verdict: match (self.verdict.as_deref(), &self.invalid) {
+                (_, Some(_)) => Some("invalid"),
+                (Some("pass"), None) => Some("pass"),
+                (Some(_), None) => Some("fail"),
+                (None, None) => None,
+            },
+            invalid: self.invalid,
+            budget: json_opt(self.budget)?,
+            host: json_opt(self.host)?,
             end: json_opt(self.end)?,
             run_spec: serde_json::from_str(&self.run_spec)?,
             seed: self.seed as u64,
