@@ -319,3 +319,41 @@ fn the_server_stores_an_invalid_run_counts_it_apart_and_compare_leaves_it_out() 
             .starts_with("invalid: ")
     );
 }
+
+#[test]
+fn in_junit_an_invalid_run_is_an_error_never_a_failure() {
+    let spec = realtime_spec(1.0, r#", "max_stall_ms": 0.000001"#).replace(
+        r#""duration_s": 1}"#,
+        r#""duration_s": 1, "criteria": [{"metric": "max_tilt_deg", "op": "<", "limit": 20}]}"#,
+    );
+    let file = temp_file("junit.json", &spec);
+    let xml = std::env::temp_dir().join(format!("wiprig-budget-{}-junit.xml", std::process::id()));
+    let out = Command::new(env!("CARGO_BIN_EXE_wiprig"))
+        .arg("run")
+        .arg(&file)
+        .arg("--junit")
+        .arg(&xml)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let xml = std::fs::read_to_string(&xml).unwrap();
+    assert!(
+        xml.contains(r#"failures="0" errors="1" skipped="1""#),
+        "{xml}"
+    );
+    assert!(
+        xml.contains(
+            r#"<error type="invalid" message="invalid, the DUT was not judged: the rig&apos;s loop"#
+        ) || xml.contains(
+            r#"<error type="invalid" message="invalid, the DUT was not judged: the rig's loop"#
+        ),
+        "{xml}"
+    );
+    assert!(!xml.contains("<failure"), "{xml}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("INVALID"));
+}
