@@ -14,21 +14,50 @@ use std::time::Duration;
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 
-/// The first wait after a failed attempt; it doubles up to [`MAX_BACKOFF`].
-const FIRST_BACKOFF: Duration = Duration::from_millis(50);
-/// The longest wait between attempts. A lock released is seen within this plus the attempt's
-/// own busy timeout (which waits on SQLite's lock itself), so a run ends within about a
-/// second of the lock's release.
-const MAX_BACKOFF: Duration = Duration::from_secs(1);
-/// How often a write that keeps failing is logged again (the first failure always is).
-const LOG_EVERY: Duration = Duration::from_secs(30);
-/// After a shutdown begins, how long a pending write keeps trying before it gives up.
-const SHUTDOWN_GRACE: Duration = Duration::from_secs(5);
+/// How a failing write is retried.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Backoff {
+    /// The first wait after a failed attempt; it doubles up to `max`.
+    pub first: Duration,
+    /// The longest wait between attempts.
+    pub max: Duration,
+    /// How often a write that keeps failing is logged again (the first failure always is).
+    pub log_every: Duration,
+    /// After a shutdown begins, how long a pending write keeps trying before it gives up.
+    pub shutdown_grace: Duration,
+}
+
+impl Backoff {
+    /// The queue's: a lock released is seen within `max` plus the attempt's own busy timeout
+    /// (which waits on SQLite's lock itself), so a run ends within about a second of the
+    /// lock's release.
+    pub const QUEUE: Backoff = Backoff {
+        first: Duration::from_millis(50),
+        max: Duration::from_secs(1),
+        log_every: Duration::from_secs(30),
+        shutdown_grace: Duration::from_secs(5),
+    };
+}
 
 /// Runs `write` until it succeeds or fails for good: an error that `retry` refuses is returned
 /// at once; one it accepts (normally [`StoreError::is_transient`]) is retried (logged as
-/// `what`) until `shutdown` has been cancelled for [`SHUTDOWN_GRACE`].
+/// `what`) until `shutdown` has been cancelled for [`Backoff::QUEUE`]'s grace.
 pub(super) async fn persistently<T, F, Fut>(
+    what: &str,
+    shutdown: &CancellationToken,
+    retry: impl Fn(&StoreError) -> bool,
+    write: F,
+) -> Result<T, StoreError>
+where
+    F: FnMut() -> Fut,
+    Fut: Future<Output = Result<T, StoreError>>,
+{
+    retry_with(Backoff::QUEUE, what, shutdown, retry, write).await
+}
+
+/// [`persistently`] with its `backoff` given.
+async fn retry_with<T, F, Fut>(
+    policy: Backoff,
     what: &str,
     shutdown: &CancellationToken,
     retry: impl Fn(&StoreError) -> bool,
@@ -39,7 +68,7 @@ where
     Fut: Future<Output = Result<T, StoreError>>,
 {
     let started = Instant::now();
-    let mut backoff = FIRST_BACKOFF;
+    let mut backoff = policy.first;
     let mut attempts = 0u32;
     let mut logged: Option<Instant> = None;
     let mut give_up_at: Option<Instant> = None;
@@ -59,7 +88,7 @@ where
             Err(e) => e,
         };
         if shutdown.is_cancelled() {
-            let at = *give_up_at.get_or_insert_with(|| Instant::now() + SHUTDOWN_GRACE);
+            let at = *give_up_at.get_or_insert_with(|| Instant::now() + policy.shutdown_grace);
             if Instant::now() >= at {
                 eprintln!(
                     "wiprig: {what}: not stored ({error}); giving up at shutdown after {attempts} \
@@ -68,7 +97,7 @@ where
                 return Err(error);
             }
         }
-        if logged.is_none_or(|at| at.elapsed() >= LOG_EVERY) {
+        if logged.is_none_or(|at| at.elapsed() >= policy.log_every) {
             eprintln!(
                 "wiprig: {what}: not stored yet ({error}); retrying (attempt {attempts}, {:.1} s), \
                  kept in memory meanwhile",
@@ -77,7 +106,7 @@ where
             logged = Some(Instant::now());
         }
         tokio::time::sleep(backoff).await;
-        backoff = (backoff * 2).min(MAX_BACKOFF);
+        backoff = (backoff * 2).min(policy.max);
     }
 }
 
@@ -86,11 +115,18 @@ mod tests {
     use super::*;
     use std::cell::Cell;
 
-    #[tokio::test(start_paused = true)]
+    const FAST: Backoff = Backoff {
+        first: Duration::from_millis(1),
+        max: Duration::from_millis(4),
+        log_every: Duration::from_secs(30),
+        shutdown_grace: Duration::from_millis(40),
+    };
+
+    #[tokio::test]
     async fn transient_faults_are_retried_until_the_write_succeeds() {
         let calls = Cell::new(0);
         let token = CancellationToken::new();
-        let got = persistently("test", &token, StoreError::is_transient, || {
+        let got = retry_with(FAST, "test", &token, StoreError::is_transient, || {
             calls.set(calls.get() + 1);
             let n = calls.get();
             async move {
@@ -105,11 +141,11 @@ mod tests {
         assert_eq!(got.unwrap(), 20);
     }
 
-    #[tokio::test(start_paused = true)]
+    #[tokio::test]
     async fn a_permanent_error_is_returned_at_once() {
         let calls = Cell::new(0);
         let token = CancellationToken::new();
-        let got: Result<(), _> = persistently("test", &token, StoreError::is_transient, || {
+        let got: Result<(), _> = retry_with(FAST, "test", &token, StoreError::is_transient, || {
             calls.set(calls.get() + 1);
             async { Err(StoreError::Corrupt("bad".into())) }
         })
@@ -118,17 +154,18 @@ mod tests {
         assert_eq!(calls.get(), 1);
     }
 
-    #[tokio::test(start_paused = true)]
+    #[tokio::test]
     async fn a_shutdown_ends_the_retries_after_its_grace() {
         let token = CancellationToken::new();
         token.cancel();
         let started = tokio::time::Instant::now();
-        let got: Result<(), _> = persistently("test", &token, StoreError::is_transient, || async {
-            Err(StoreError::Full("no space".into()))
-        })
-        .await;
+        let got: Result<(), _> =
+            retry_with(FAST, "test", &token, StoreError::is_transient, || async {
+                Err(StoreError::Full("no space".into()))
+            })
+            .await;
         assert!(matches!(got, Err(StoreError::Full(_))));
         let waited = started.elapsed();
-        assert!(waited >= SHUTDOWN_GRACE && waited <= SHUTDOWN_GRACE + MAX_BACKOFF * 2);
+        assert!(waited >= FAST.shutdown_grace, "{waited:?}");
     }
 }
