@@ -1,5 +1,5 @@
-// uPlot wrappers: time plots (with limit lines and shaded bands), grouped bars and a histogram
-// (with vertical markers).
+// uPlot wrappers: time plots (with limit lines, shaded bands and shaded time intervals), grouped
+// bars and a histogram (with vertical markers).
 // Every plot registers itself in `window.wiprig.plots` under a name, so a test (or a curious
 // engineer in the console) can read what is drawn.
 
@@ -13,6 +13,8 @@ export const COLORS = {
   purple: "#6a3d9a",
   grey: "#666",
   band: "rgba(198, 40, 40, 0.10)",
+  stall: "rgba(214, 137, 16, 0.28)",
+  stallEdge: "rgba(166, 100, 0, 0.85)",
 };
 
 const hook = () => (window.wiprig ||= { plots: {}, ready: null, events: [] });
@@ -67,17 +69,58 @@ function teardown(name, u, ro) {
 }
 
 /**
- * A time plot of some channels, a series per channel, plus horizontal limit lines.
+ * Shades time intervals (`[{from, to}]`, x-axis units) across the whole plot area, under the
+ * series: the rig's stalls on a run's plots. An interval narrower than 2 px is drawn 2 px wide,
+ * so that a 2 ms stall still shows on a minute-long plot. The plot element's `data-shaded` is
+ * the number drawn in the last paint (those inside the visible window), for a test to read.
+ */
+function drawIntervals(u, intervals, el) {
+  const pr = uPlot.pxRatio || window.devicePixelRatio || 1;
+  const { left, top, width, height } = u.bbox;
+  const xmin = u.scales.x.min;
+  const xmax = u.scales.x.max;
+  let drawn = 0;
+  if (intervals.length && xmin != null && xmax != null) {
+    const ctx = u.ctx;
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(left, top, width, height);
+    ctx.clip();
+    ctx.fillStyle = COLORS.stall;
+    ctx.strokeStyle = COLORS.stallEdge;
+    ctx.lineWidth = pr;
+    for (const iv of intervals) {
+      if (iv.to < xmin || iv.from > xmax) continue;
+      const x0 = u.valToPos(Math.max(iv.from, xmin), "x", true);
+      const x1 = u.valToPos(Math.min(iv.to, xmax), "x", true);
+      const w = Math.max(2 * pr, x1 - x0);
+      ctx.fillRect(x0, top, w, height);
+      ctx.beginPath();
+      ctx.moveTo(Math.round(x0) + 0.5, top);
+      ctx.lineTo(Math.round(x0) + 0.5, top + height);
+      ctx.stroke();
+      drawn++;
+    }
+    ctx.restore();
+  }
+  el.dataset.shaded = String(drawn);
+}
+
+/**
+ * A time plot of some channels, a series per channel, plus horizontal limit lines and shaded
+ * time intervals.
  *
  * opts: { name, title, yLabel, series: [{channel, label, stroke, dash}],
  *         limits: [{label, value, stroke, shade: "above"|"below"}], height, onZoom(from, to),
- *         syncKey }
- * Returns { u, el, setSeries(channels), setRows(t, columns), destroy() }.
+ *         syncKey, intervals: [{from, to}] (shaded, see drawIntervals) }
+ * Returns { u, el, setSeries(channels), setRows(t, columns), setIntervals(list), destroy() }.
  */
 export function timePlot(container, opts) {
   const height = opts.height || 260;
   const el = plotElement(container, opts.name);
   const limits = opts.limits || [];
+  let intervals = opts.intervals || [];
+  el.dataset.intervals = String(intervals.length);
   const series = [
     { label: "t [s]", value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
     ...opts.series.map((s) => ({
@@ -113,6 +156,8 @@ export function timePlot(container, opts) {
       },
       legend: { live: true },
       hooks: {
+        // After the canvas is cleared, before the grid and the series: the shading sits under them.
+        drawClear: [(u) => drawIntervals(u, intervals, el)],
         setSelect: [
           (u) => {
             if (!opts.onZoom || u.select.width < 3) return;
@@ -163,6 +208,12 @@ export function timePlot(container, opts) {
     /** From shared rows (the live stream): one time column and a column per series. */
     setRows(t, columns) {
       u.setData(withLimits([t, ...opts.series.map((s) => columns[s.channel] || [])]));
+    },
+    /** Replaces the shaded intervals and repaints. */
+    setIntervals(list) {
+      intervals = list || [];
+      el.dataset.intervals = String(intervals.length);
+      u.redraw(false, false);
     },
     destroy: () => teardown(opts.name, u, ro),
   };

@@ -120,11 +120,36 @@ export function badge(text, kind) {
   return h("span", { class: `badge badge-${kind || text}` }, text);
 }
 
-/** The badge of a run's verdict (`passed`: true, false or null). */
-export function verdictBadge(passed, status) {
+/**
+ * The badge of a run's verdict (`passed`: true, false or null). `verdict` "invalid" (the rig
+ * broke its own timing budget, so the controller was not judged) wins over `passed`; `reason`
+ * becomes the badge's tooltip.
+ */
+export function verdictBadge(passed, status, verdict, reason) {
+  if (verdict === "invalid") {
+    const b = badge("invalid", "invalid");
+    b.title = reason ? `Not judged: ${reason}` : "Not judged: the rig broke its timing budget";
+    return b;
+  }
   if (passed === true) return badge("pass", "pass");
   if (passed === false) return badge("fail", "fail");
   return badge(status || "no verdict", status === "running" ? "running" : "none");
+}
+
+/** The verdict badge of a run record or a campaign's run entry. */
+export const runVerdictBadge = (r) => verdictBadge(r.passed, r.status, r.verdict, r.invalid);
+
+/** A campaign's verdict counts as badges: passed, failed, and invalid when there are any. */
+export function verdictCounts(c) {
+  const failed = c.runs_failed || 0;
+  const invalid = c.runs_invalid || 0;
+  const out = [badge(`${c.runs_passed} passed`, "pass"), " ", badge(`${failed} failed`, failed ? "fail" : "none")];
+  if (invalid) {
+    const b = badge(`${invalid} invalid`, "invalid");
+    b.title = "Runs whose rig broke its timing budget: the controller was not judged in them";
+    out.push(" ", b);
+  }
+  return h("span", { class: "verdict-counts" }, out);
 }
 
 export const TERMINAL_CAMPAIGN = new Set(["completed", "cancelled", "failed"]);

@@ -2,7 +2,10 @@
 // temporary SQLite file, Debian's Chromium driven by playwright-core. Runs the paper presets and
 // a short real-time run, then checks every view: the campaign list, a run's verdicts and plots
 // (with data), zoom re-fetching the window, the per-step bars, compare, timing, live SSE,
-// cancel, keyboard focus, and that the page logs no errors. Screenshots go to target/browser/.
+// cancel, keyboard focus, and that the page logs no errors. Runs held to a 1 ns stall budget
+// check what an invalid run (the rig broke its timing budget) looks like: its badge, banner,
+// stalls shaded on the plots (fixture stalls served over the real record) and listed on the
+// timing page, the host check, and compare leaving it out. Screenshots go to target/browser/.
 //
 //   WIPRIG_BIN       the server binary (default target/debug/wiprig)
 //   CHROMIUM         the browser (default /usr/bin/chromium)
@@ -15,6 +18,7 @@ import { tmpdir } from "node:os";
 import path from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
+import { budgetTests } from "./budget.mjs";
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, "../..");
@@ -244,6 +248,25 @@ test("start paper-b from the dashboard's preset form; run paper-a and a short re
   await shot("live");
   const rtDone = await waitCampaign(ids.rt);
   assert.equal(rtDone.runs[0].status, "completed");
+
+  // Two 1 s real-time runs held to a 1 ns stall budget: any lateness breaks it. One is invalid
+  // (the controller not judged), the other judged anyway (`on_budget: continue`). Same label,
+  // for compare.
+  const budgetSpec = (name, onBudget) => ({
+    name,
+    seed: 9,
+    link: "in-process",
+    timing: { mode: "realtime", rate_hz: 1000, max_stall_ms: 0.000001, on_budget: onBudget },
+    scenarios: [{ name: "rt-budget", duration_s: 1.0, criteria: [{ metric: "tilt_bound_held", op: "==", limit: 1 }] }],
+  });
+  for (const [key, name, on] of [["inv", "budget-invalid", "invalidate"], ["cont", "budget-continue", "continue"]]) {
+    const r = await apiJson("/api/campaigns", { method: "POST", body: JSON.stringify({ spec: budgetSpec(name, on) }) });
+    assert.equal(r.status, 202, JSON.stringify(r.body));
+    ids[key] = r.body.id;
+    const done = await waitCampaign(ids[key]);
+    assert.equal(done.runs[0].status, "completed");
+    ids[`run${key[0].toUpperCase()}${key.slice(1)}`] = done.runs[0].id;
+  }
   assertNoPageErrors("start and live");
 });
 
@@ -253,7 +276,7 @@ test("campaign list: status, progress, pass/fail counts, firmware, date", async 
   const onRequest = (r) => requests.push(new URL(r.url()).pathname);
   page.on("request", onRequest);
   await open("#/");
-  await page.waitForSelector(`#campaigns tr[data-campaign="${ids.paperB}"] td:nth-child(7):not(:empty)`);
+  await page.waitForSelector(`#campaigns tr[data-campaign="${ids.paperB}"] td:nth-child(8):not(:empty)`);
   page.off("request", onRequest);
   const perItem = requests.filter((p) => /^\/api\/(campaigns|runs)\/\d+/.test(p));
   assert.deepEqual(perItem, [], "the list fetched per-campaign details");
@@ -264,15 +287,16 @@ test("campaign list: status, progress, pass/fail counts, firmware, date", async 
       cells: [...tr.querySelectorAll("td")].map((td) => td.textContent.trim()),
     })),
   );
-  assert.equal(rows.length, 3);
+  assert.equal(rows.length, 5);
   const b = rows.find((r) => r.id === ids.paperB).cells;
   assert.match(b[1], /paper-b/);
   assert.equal(b[2], "completed");
   assert.match(b[3], /2\/2/);
   assert.equal(b[4], "2");
   assert.equal(b[5], "0");
-  assert.match(b[6], /wiprig-rs \d/);
-  assert.match(b[7], /\d{4}/);
+  assert.equal(b[6], "0", "no invalid runs");
+  assert.match(b[7], /wiprig-rs \d/);
+  assert.match(b[8], /\d{4}/);
   const progress = await page.$eval(`#campaigns tr[data-campaign="${ids.paperB}"] progress`, (p) => [p.value, p.max]);
   assert.deepEqual(progress, [2, 2]);
   await shot("campaigns");
@@ -451,6 +475,9 @@ test("timing view: jitter histogram and overruns of the real-time run", async ()
   assert.match(await page.textContent("main"), /no deadlines/);
   assertNoPageErrors("timing");
 });
+
+// The rig's timing budget: invalid runs, stalls, the host check (tests/browser/budget.mjs).
+budgetTests({ page: () => page, ids, open, apiJson, shot, assertNoPageErrors });
 
 test("live view of a finished run ends at once with its status", async () => {
   await open(`#/live/${ids.runOn}`);

@@ -1,7 +1,8 @@
 // #/campaign/ID: a campaign's header (progress, verdict counts, firmware, spec) and its runs with
-// their sweep point, verdict and headline metrics; polled while the campaign is not over.
+// their sweep point, verdict (an invalid run with its reason) and headline metrics; polled while
+// the campaign is not over.
 
-import { api, h, num, date, elapsed, badge, verdictBadge, TERMINAL_CAMPAIGN } from "../util.js";
+import { api, h, num, date, elapsed, badge, runVerdictBadge, verdictCounts, TERMINAL_CAMPAIGN } from "../util.js";
 import { section, metaList, messageBox, firmwareText, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
 
 export async function campaignView(root, [id], ctx) {
@@ -36,7 +37,6 @@ export async function campaignView(root, [id], ctx) {
     const key = JSON.stringify([c, runs]);
     if (key !== lastKey) {
       lastKey = key;
-      const failed = c.runs_failed;
       const actions = h("div", { class: "row" });
       if (!TERMINAL_CAMPAIGN.has(c.status)) {
         actions.append(h("button", { type: "button", class: "danger", id: "cancel", onclick: () => cancelCampaign(c.id, msg) }, "Cancel campaign"));
@@ -47,11 +47,13 @@ export async function campaignView(root, [id], ctx) {
       head.replaceChildren(
         h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Campaigns"), " › ", `campaign ${c.id}`),
         h("h1", {}, `Campaign ${c.id}: ${c.name} `, badge(c.status)),
-        c.spec && c.spec.description ? h("p", { class: "lead" }, c.spec.description) : null,
+        // (replaceChildren would write a null as the text "null")
+        c.spec && c.spec.description ? h("p", { class: "lead" }, c.spec.description) : "",
         metaList([
           ["Preset", c.preset || "— (pasted spec)"],
           ["Progress", h("span", {}, h("progress", { max: Math.max(1, c.runs_total), value: c.runs_finished }), ` ${c.runs_finished}/${c.runs_total} runs`)],
-          ["Verdicts", h("span", {}, badge(`${c.runs_passed} passed`, "pass"), " ", badge(`${failed} failed`, failed ? "fail" : "none"))],
+          ["Verdicts", h("span", { id: "verdict-counts" }, verdictCounts(c),
+            c.runs_invalid ? h("span", { class: "muted" }, " (invalid: the rig broke its timing budget, so the controller was not judged)") : null)],
           ["Firmware", firmwareListText(c.firmware)],
           ["Link / timing", `${c.spec.link} · ${c.spec.timing.mode} at ${c.spec.timing.rate_hz} Hz`],
           ["Seed", String(c.seed)],
@@ -75,12 +77,13 @@ export async function campaignView(root, [id], ctx) {
         }
         return h(
           "tr",
-          { dataset: { run: r.id } },
+          { dataset: { run: r.id, verdict: r.verdict || "" } },
           h("td", {}, h("a", { href: `#/run/${r.id}` }, String(r.id))),
           h("td", {}, r.label),
           h("td", {}, sweep),
           h("td", {}, badge(r.status)),
-          h("td", {}, verdictBadge(r.passed, r.status)),
+          h("td", { class: "verdict-cell" }, runVerdictBadge(r),
+            r.verdict === "invalid" && r.invalid ? h("div", { class: "invalid-reason" }, r.invalid) : null),
           h("td", { class: "num" }, m.max_tilt_deg != null ? `${num(m.max_tilt_deg, 3)}°` : "—"),
           h("td", { class: "num" }, m.final_phi_rad != null ? `${num(m.final_phi_rad, 3)} rad` : "—"),
           h("td", { class: "num" }, m.fd_error_rms_n != null ? `${num(m.fd_error_rms_n, 3)} N` : "—"),

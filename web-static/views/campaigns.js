@@ -1,6 +1,7 @@
-// #/ and #/campaigns: the campaign list (filters, paging, polling while something runs), and
-// starting a campaign from a preset or a pasted spec. Each list row carries its own counts and
-// firmware (`GET /api/campaigns`), so the list costs one request per refresh.
+// #/ and #/campaigns: the campaign list (filters, paging, polling while something runs; pass,
+// fail and invalid counts per campaign), and starting a campaign from a preset or a pasted spec.
+// Each list row carries its own counts and firmware (`GET /api/campaigns`), so the list costs one
+// request per refresh.
 
 import { api, h, date, badge, TERMINAL_CAMPAIGN } from "../util.js";
 import { section, messageBox, failure, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
@@ -138,8 +139,8 @@ export async function campaignsView(root, _params, ctx) {
       h(
         "tr",
         {},
-        ["#", "Name", "Status", "Progress", "Passed", "Failed", "Firmware", "Created", "Actions"].map((c) =>
-          h("th", { scope: "col" }, c),
+        ["#", "Name", "Status", "Progress", "Passed", "Failed", "Invalid", "Firmware", "Created", "Actions"].map((c) =>
+          h("th", { scope: "col", title: c === "Invalid" ? "Runs whose rig broke its timing budget: the controller was not judged" : undefined }, c),
         ),
       ),
     ),
@@ -182,7 +183,7 @@ export async function campaignsView(root, _params, ctx) {
     const focused = document.activeElement && document.activeElement.id;
     tbody.replaceChildren(
       ...(list.items.length === 0
-        ? [h("tr", {}, h("td", { colspan: 9, class: "empty" }, "No campaigns yet: start one above."))]
+        ? [h("tr", {}, h("td", { colspan: 10, class: "empty" }, "No campaigns yet: start one above."))]
         : list.items.map((c) => campaignRow(c, msg))),
     );
     const pages = Math.max(1, Math.ceil(list.total / perPage));
@@ -204,6 +205,15 @@ export async function campaignsView(root, _params, ctx) {
 /** Runs of a campaign that never ran (cancelled, or cut off by a shutdown or crash). */
 function cancelledRuns(c) {
   return c.runs_cancelled;
+}
+
+/** The invalid runs of a campaign: a badge when there are any (not a fail, not an error). */
+function invalidCell(c) {
+  const n = c.runs_invalid || 0;
+  if (!n) return h("td", { class: "num invalid-count" }, "0");
+  const b = badge(String(n), "invalid");
+  b.title = `${n} run(s) whose rig broke its timing budget: the controller was not judged`;
+  return h("td", { class: "num invalid-count has-invalid" }, b);
 }
 
 function campaignRow(c, msg) {
@@ -229,6 +239,7 @@ function campaignRow(c, msg) {
     h("td", { class: `num fail-count${failed ? " has-fail" : ""}` }, String(failed),
       c.runs_errored ? h("span", { class: "muted" }, ` +${c.runs_errored} no verdict`) : null,
       cancelled ? h("span", { class: "muted" }, ` +${cancelled} cancelled`) : null),
+    invalidCell(c),
     h("td", {}, firmwareListText(c.firmware)),
     h("td", {}, h("time", { datetime: c.created_at }, date(c.created_at))),
     actions,

@@ -1,7 +1,8 @@
 // Pieces the views share: the test hook, message boxes, cards, definition lists, firmware text,
-// verdict cards, and the campaign actions (cancel, rerun) of the list and the campaign page.
+// verdict cards, the timing budget's words and banners, and the campaign actions (cancel, rerun)
+// of the list and the campaign page.
 
-import { api, h, withUnit, opSymbol, badge } from "../util.js";
+import { api, h, num, withUnit, opSymbol, badge } from "../util.js";
 
 /** What the browser test reads: plots (plots.js), the loaded route, series fetches, live state. */
 export const hook = (window.wiprig ||= { plots: {}, ready: null, events: [] });
@@ -83,4 +84,71 @@ export function criterionCard(v) {
     ),
     v.message ? h("span", { class: "muted criterion-message" }, v.message) : null,
   );
+}
+
+// ------------------------------------------------------------------ the rig's timing budget
+
+/** A lateness for people: ms to a tenth, below a millisecond in µs, below a µs in ns. */
+export function lateText(ms) {
+  if (typeof ms !== "number" || !Number.isFinite(ms)) return "—";
+  if (ms >= 1) return `${ms.toFixed(1)} ms`;
+  if (ms >= 0.001) return `${(ms * 1e3).toFixed(0)} µs`;
+  return `${(ms * 1e6).toFixed(0)} ns`;
+}
+
+/** How the rig broke its budget (`budget.breach`), in words; null for none. */
+export function breachText(b) {
+  if (!b || typeof b !== "object") return null;
+  if (b.kind === "stall") {
+    return `the rig's loop woke ${lateText(b.late_ms)} late at t = ${num(b.at_s, 4)} s (budget ${lateText(b.budget_ms)})`;
+  }
+  if (b.kind === "overrun_rate") {
+    const pct = b.periods ? (100 * b.overruns) / b.periods : null;
+    return `the rig's loop overran ${b.overruns} of ${b.periods} periods (${pct === null ? "—" : pct.toFixed(2)} %, budget ${(100 * b.budget).toFixed(2)} %)`;
+  }
+  return JSON.stringify(b);
+}
+
+/** What a broken budget does to a run (`on_budget`), in words. */
+export const ON_BUDGET = {
+  invalidate: "invalidate: run to the end, the verdict is invalid",
+  abort: "abort: stop at the breach, the verdict is invalid",
+  continue: "continue: judge the controller anyway, the breach recorded",
+};
+
+/** Whether the run is invalid: the rig broke its own budget, the controller was not judged. */
+export const isInvalid = (run) => run.verdict === "invalid" || (typeof run.invalid === "string" && run.invalid !== "");
+
+/**
+ * The banner of a run whose rig broke its timing budget: invalid (not judged), or judged anyway
+ * (`on_budget: continue`, milder). Null for a run that kept its budget.
+ */
+export function budgetBanner(run, timingLink) {
+  const report = run.budget || null;
+  const link = timingLink ? [" ", h("a", { href: timingLink }, "See the stalls and the budget")] : [];
+  if (isInvalid(run)) {
+    const aborted = report && report.budget && report.budget.on_budget === "abort";
+    return h(
+      "div",
+      { class: "banner banner-invalid", id: "invalid-banner" },
+      h("strong", {}, "Invalid: "),
+      "the rig broke its timing budget, so the controller was not judged — ",
+      run.invalid || breachText(report && report.breach) || "no reason recorded",
+      aborted ? " (the run was stopped there)." : ".",
+      h("br"),
+      h("span", { class: "banner-detail" }, "Its verdicts and metrics are shown below as recorded, but they do not count as a pass or a fail."),
+      link,
+    );
+  }
+  if (report && report.breach) {
+    return h(
+      "div",
+      { class: "banner banner-judged", id: "budget-note" },
+      h("strong", {}, "Judged despite a timing breach: "),
+      breachText(report.breach),
+      `. This run's budget says to judge the controller anyway (on_budget: ${(report.budget && report.budget.on_budget) || "continue"}); read its verdict with that in mind.`,
+      link,
+    );
+  }
+  return null;
 }

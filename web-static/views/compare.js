@@ -1,8 +1,9 @@
 // #/compare?a=run:ID|campaign:ID&b=...: two runs, or two campaigns run by run (matched by
-// label), metric by metric with regressions and improvements marked; two runs also get their
-// pitch, wheel angle and torque estimate overlaid.
+// label), metric by metric with regressions and improvements marked, and the invalid runs it
+// left out named with their reason; two runs also get their pitch, wheel angle and torque
+// estimate overlaid.
 
-import { api, h, num, date, unitOf, badge, verdictBadge, hashQuery } from "../util.js";
+import { api, h, num, date, unitOf, badge, runVerdictBadge, verdictCounts, hashQuery } from "../util.js";
 import { timePlot, COLORS } from "../plots.js";
 import { section, firmwareText, firmwareListText } from "./common.js";
 import { runLimits } from "./run-plots.js";
@@ -15,7 +16,7 @@ async function describeSide(side, signal) {
     const { run } = await api(`/api/runs/${id}`, { signal });
     return {
       title: h("a", { href: `#/run/${id}` }, `run ${id}: ${run.label}`),
-      verdict: verdictBadge(run.passed, run.status),
+      verdict: runVerdictBadge(run),
       firmware: firmwareText(run.firmware),
       when: date(run.started_at),
       run,
@@ -23,13 +24,39 @@ async function describeSide(side, signal) {
   }
   // The campaign row carries its verdict counts and the firmware its runs met.
   const { campaign } = await api(`/api/campaigns/${id}`, { signal });
-  const failed = campaign.runs_failed;
   return {
     title: h("a", { href: `#/campaign/${id}` }, `campaign ${id}: ${campaign.name}`),
-    verdict: h("span", {}, badge(`${campaign.runs_passed} passed`, "pass"), " ", badge(`${failed} failed`, failed ? "fail" : "none")),
+    verdict: verdictCounts(campaign),
     firmware: firmwareListText(campaign.firmware),
     when: date(campaign.created_at),
   };
+}
+
+/**
+ * The runs the comparison left out (`excluded`: invalid runs, whose controller was not judged),
+ * each with its side and reason; null when none were.
+ */
+function excludedNote(excluded) {
+  if (!excluded.length) return null;
+  return h(
+    "div",
+    { class: "banner banner-invalid", id: "compare-excluded" },
+    h("strong", {}, `Left out of the comparison: ${excluded.length} run${excluded.length === 1 ? "" : "s"}. `),
+    "The rig broke its timing budget in them, so their controller was not judged and their metrics say nothing about it.",
+    h(
+      "ul",
+      {},
+      excluded.map((x) => h(
+        "li",
+        { dataset: { side: x.side, run: x.run } },
+        `${x.side === "a" ? "A" : x.side === "b" ? "B" : x.side}: `,
+        h("a", { href: `#/run/${x.run}` }, `run ${x.run}`),
+        x.label ? ` (${x.label})` : "",
+        " — ",
+        x.reason || "invalid",
+      )),
+    ),
+  );
 }
 
 /** One side's kind (run or campaign) and id, as a fieldset. */
@@ -83,6 +110,7 @@ export async function compareView(root, _params, ctx) {
     describeSide(a, ctx.signal),
     describeSide(b, ctx.signal),
   ]);
+  const excluded = Array.isArray(data.excluded) ? data.excluded : [];
   const sides = h(
     "table",
     { class: "data compact sides" },
@@ -100,13 +128,16 @@ export async function compareView(root, _params, ctx) {
     badge(`${data.regressions} regression${data.regressions === 1 ? "" : "s"}`, data.regressions ? "regression" : "none"),
     " ",
     badge(`${data.improvements} improvement${data.improvements === 1 ? "" : "s"}`, data.improvements ? "improvement" : "none"),
-    ` over ${data.pairs.length} matched run pair(s).`,
+    ` over ${data.pairs.length} matched run pair(s)`,
+    excluded.length ? `; ${excluded.length} invalid run(s) left out.` : ".",
   );
   const pairsBox = h("div");
   const renderPairs = () => {
     pairsBox.replaceChildren(
       ...(data.pairs.length === 0
-        ? [h("p", { class: "message message-error" }, "No runs matched by label.")]
+        ? [excluded.length
+          ? h("p", { class: "message message-info" }, "Nothing left to compare: the runs that matched were left out as invalid (see above).")
+          : h("p", { class: "message message-error" }, "No runs matched by label.")]
         : data.pairs.map((p) => {
           const rows = p.metrics.filter((m) => showSame.checked || m.change !== "same");
           return h(
@@ -151,7 +182,7 @@ export async function compareView(root, _params, ctx) {
   showSame.addEventListener("change", renderPairs);
   renderPairs();
   root.append(
-    section("Side by side", sides, summary,
+    section("Side by side", sides, excludedNote(excluded), summary,
       h("p", {}, h("label", { for: "show-same", class: "check" }, showSame, " show unchanged metrics")),
       pairsBox),
   );

@@ -1,5 +1,6 @@
 // The paper's plots of a run, shared by the run view, the live view and compare: which channels,
-// with which labels, units and limit lines (the tilt bound, the battery rail).
+// with which labels, units and limit lines (the tilt bound, the battery rail), and the rig's
+// stalls as shaded time intervals.
 
 import { api, num } from "../util.js";
 import { COLORS } from "../plots.js";
@@ -66,6 +67,17 @@ export function runPlotSpecs(limits, prefix) {
       ],
     },
   ];
+}
+
+/**
+ * The rig's stalls of a run as time intervals for the plots' shading: each from the deadline it
+ * woke late for (`at_s`) to the wake (`at_s + late_ms / 1000`). None for a run with no budget.
+ */
+export function stallIntervals(run) {
+  const stalls = (run && run.budget && Array.isArray(run.budget.stalls)) ? run.budget.stalls : [];
+  return stalls
+    .filter((s) => Number.isFinite(s.at_s) && Number.isFinite(s.late_ms))
+    .map((s) => ({ from: s.at_s, to: s.at_s + Math.max(0, s.late_ms) / 1000 }));
 }
 
 /** Every channel the run plots draw (one series request for all of them). */

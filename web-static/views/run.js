@@ -1,11 +1,13 @@
 // #/run/ID: a run's verdicts (value against limit), the paper's plots sharing a cursor (a
-// drag-select or the window form re-fetches that window's samples), the paper-a per-step bars,
-// its metrics and the CSV link. A run not over yet reloads the view when it ends.
+// drag-select or the window form re-fetches that window's samples) with the rig's stalls shaded,
+// the paper-a per-step bars, its metrics and the CSV link. A run whose rig broke its timing
+// budget gets a banner (invalid: not judged; or judged anyway) and its figures marked as not
+// counted. A run not over yet reloads the view when it ends.
 
-import { api, h, num, date, elapsed, unitOf, badge, verdictBadge, TERMINAL_RUN } from "../util.js";
+import { api, h, num, date, elapsed, unitOf, badge, runVerdictBadge, TERMINAL_RUN } from "../util.js";
 import { timePlot, barPlot, COLORS } from "../plots.js";
-import { hook, section, metaList, firmwareText, criterionCard } from "./common.js";
-import { runLimits, runPlotSpecs, PLOT_CHANNELS } from "./run-plots.js";
+import { hook, section, metaList, firmwareText, criterionCard, budgetBanner, isInvalid, lateText } from "./common.js";
+import { runLimits, runPlotSpecs, stallIntervals, PLOT_CHANNELS } from "./run-plots.js";
 
 /** Every scalar metric and timing figure of a run, with its unit. */
 function metricsTable(metrics, timing) {
@@ -36,7 +38,8 @@ export async function runView(root, [id], ctx) {
   links.append(h("a", { class: "button-link", href: `#/compare?a=run:${id}` }, "Compare with another run…"));
   root.append(
     h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Campaigns"), " › ", h("a", { href: `#/campaign/${run.campaign_id}` }, `campaign ${run.campaign_id}`), " › ", `run ${id}`),
-    h("h1", {}, `Run ${id}: ${run.label} `, verdictBadge(run.passed, run.status), " ", badge(run.status)),
+    h("h1", {}, `Run ${id}: ${run.label} `, runVerdictBadge(run), " ", badge(run.status)),
+    budgetBanner(run, timing.mode === "realtime" ? `#/timing/${id}` : null) || "",
     metaList([
       ["Firmware", firmwareText(run.firmware)],
       ["Link / timing", `${run.link} · ${timing.mode || "lockstep"} at ${timing.rate_hz || 1000} Hz`],
@@ -63,13 +66,23 @@ export async function runView(root, [id], ctx) {
     return;
   }
 
+  // An invalid run's figures are kept and shown, marked as counting for nothing.
+  const invalid = isInvalid(run);
+  const counted = (sec) => {
+    if (!invalid) return sec;
+    sec.classList.add("not-counted");
+    sec.dataset.notCounted = "true";
+    sec.querySelector("h2").append(" ", badge("not counted", "invalid"));
+    return sec;
+  };
   root.append(
-    section(
+    counted(section(
       "Verdicts",
+      invalid ? h("p", { class: "muted" }, "The rig broke its timing budget: these criteria were evaluated, but the run is neither a pass nor a fail.") : null,
       criteria.length
         ? h("ul", { class: "criteria", id: "verdicts" }, criteria.map(criterionCard))
         : h("p", { class: "muted" }, "This scenario has no criteria."),
-    ),
+    )),
   );
 
   // Plots, sharing a cursor; a drag-select on any of them zooms all to that window, asking the
@@ -114,17 +127,19 @@ export async function runView(root, [id], ctx) {
     h("button", { type: "button", id: "zoom-reset", onclick: () => zoomTo(null, null) }, "Whole run"),
     zoomInfo,
   );
+  const intervals = stallIntervals(run);
   root.append(
     section(
       "Plots",
       h("p", { class: "muted" }, "Drag across a plot to zoom into a time window (the server sends that window's samples); double-click or “Whole run” to go back."),
+      stallNote(run, intervals, timing.mode === "realtime" ? `#/timing/${id}` : null),
       zoomForm,
       plotBox,
     ),
   );
   const specs = runPlotSpecs(limits, "run-");
   const view = { from: null, to: null, token: 0 };
-  const plots = specs.map((s) => timePlot(plotBox, { ...s, syncKey: `run-${id}`, onZoom: (a, b) => zoomTo(a, b) }));
+  const plots = specs.map((s) => timePlot(plotBox, { ...s, intervals, syncKey: `run-${id}`, onZoom: (a, b) => zoomTo(a, b) }));
   ctx.onCleanup(() => plots.forEach((p) => p.destroy()));
 
   async function zoomTo(from, to) {
@@ -157,12 +172,32 @@ export async function runView(root, [id], ctx) {
 
   // Paper Fig. 9: per-step true torque vs the estimate's mean and spread.
   const steps = (run.metrics && run.metrics.steps) || [];
-  if (steps.length) root.append(stepsSection(steps, ctx));
+  if (steps.length) root.append(counted(stepsSection(steps, ctx)));
 
-  root.append(section("Metrics", h("div", { class: "table-wrap" }, metricsTable(run.metrics, run.timing))));
+  root.append(counted(section("Metrics", h("div", { class: "table-wrap" }, metricsTable(run.metrics, run.timing)))));
   if (Array.isArray(run.faults) && run.faults.length) {
     root.append(section("Faults injected", h("pre", { class: "json" }, JSON.stringify(run.faults, null, 2))));
   }
+}
+
+/** The key to the plots' shading: how many stalls, the worst of them, how many not drawn. */
+function stallNote(run, intervals, timingLink) {
+  const b = run.budget;
+  if (!b) return null;
+  const total = typeof b.stalls_total === "number" ? b.stalls_total : intervals.length;
+  if (!total && !intervals.length) {
+    return h("p", { class: "stall-key muted", id: "stall-key" }, "The rig's loop never missed a whole period: no stalls to shade.");
+  }
+  const worst = (b.stalls || []).reduce((m, s) => (s.late_ms > m ? s.late_ms : m), 0);
+  return h(
+    "p",
+    { class: "stall-key", id: "stall-key" },
+    h("span", { class: "stall-swatch", "aria-hidden": "true" }),
+    ` Shaded: the rig's loop stalled (${total} stall${total === 1 ? "" : "s"}${worst ? `, the worst ${lateText(worst)} late` : ""})`,
+    total > intervals.length ? `; the worst ${intervals.length} are drawn` : "",
+    ". The firmware's last command was held while the plant ran on.",
+    timingLink ? [" ", h("a", { href: timingLink }, "The stalls, one by one")] : null,
+  );
 }
 
 /** Paper Fig. 9: per-step true torque against the estimate's mean and spread, and a table. */

@@ -1,9 +1,10 @@
 // #/timing/ID: the loop timing of a run: jitter percentiles, overruns, round trips and link
-// counters, the timing verdicts, and the period jitter histogram with the overrun threshold.
+// counters, the rig's timing budget (its stalls, the breach if any), the timing verdicts, the
+// period jitter histogram with the overrun threshold, and the host's real-time check.
 
-import { api, h, num } from "../util.js";
+import { api, h, num, badge } from "../util.js";
 import { histogramPlot } from "../plots.js";
-import { section, metaList, criterionCard } from "./common.js";
+import { section, metaList, criterionCard, budgetBanner, breachText, lateText, isInvalid, ON_BUDGET } from "./common.js";
 
 
 /** Bin edges (µs) for the jitter histogram: 1-2-5 per decade. */
@@ -52,7 +53,12 @@ export function jitterPosition(us, nBins) {
 }
 
 export async function timingView(root, [id], ctx) {
-  const { run, criteria } = await api(`/api/runs/${id}`, { signal: ctx.signal });
+  // The host check is the server's, not the run's: a server without one (or an older one)
+  // leaves it out, and so does this page.
+  const [{ run, criteria }, health] = await Promise.all([
+    api(`/api/runs/${id}`, { signal: ctx.signal }),
+    api("/api/health", { signal: ctx.signal }).catch(() => null),
+  ]);
   const spec = run.run_spec || {};
   const mode = (spec.timing && spec.timing.mode) || "lockstep";
   const rate = (spec.timing && spec.timing.rate_hz) || 1000;
@@ -60,6 +66,7 @@ export async function timingView(root, [id], ctx) {
   root.append(
     h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Campaigns"), " › ", h("a", { href: `#/campaign/${run.campaign_id}` }, `campaign ${run.campaign_id}`), " › ", h("a", { href: `#/run/${id}` }, `run ${id}`), " › timing"),
     h("h1", {}, `Timing: run ${id} (${run.label})`),
+    budgetBanner(run, null) || "",
   );
   if (!t) {
     root.append(h("p", { class: "message message-info" }, `No timing recorded yet (the run is ${run.status}).`));
@@ -95,9 +102,11 @@ export async function timingView(root, [id], ctx) {
         card("late replies", String(t.late_replies)),
         card("frames lost", String(t.frames_lost)),
         card("CRC errors", String(t.crc_errors)),
+        run.budget ? card("stalls", String(run.budget.stalls_total ?? (run.budget.stalls || []).length), "whole periods missed in a row") : null,
       ),
     ),
   );
+  if (run.budget) root.append(budgetSection(run));
   const timingNames = new Set(["period_jitter_p50_us", "period_jitter_p99_us", "period_jitter_max_us", "overruns", "rtt_p50_us", "rtt_p99_us", "frames_lost", "crc_errors", "late_replies"]);
   const tc = criteria.filter((c) => timingNames.has(c.metric));
   if (tc.length) root.append(section("Timing verdicts", h("ul", { class: "criteria" }, tc.map(criterionCard))));
@@ -137,5 +146,140 @@ export async function timingView(root, [id], ctx) {
   } else if (mode === "realtime") {
     root.append(h("p", { class: "muted" }, "No jitter histogram was stored for this run."));
   }
+  if (run.host && typeof run.host === "object") {
+    root.append(section("The host at this run", h("details", {}, h("summary", {}, "Kernel, CPUs and real-time rights the run met"), metaList(flatFacts(run.host)))));
+  }
+  const check = health && health.host;
+  if (check && typeof check === "object") root.append(hostCheckSection(check));
+}
+
+/** The budget the run was held to, whether the rig kept it, and its stalls one by one. */
+function budgetSection(run) {
+  const report = run.budget;
+  const b = report.budget || {};
+  const stalls = Array.isArray(report.stalls) ? report.stalls : [];
+  const total = typeof report.stalls_total === "number" ? report.stalls_total : stalls.length;
+  const breach = breachText(report.breach);
+  const state = isInvalid(run)
+    ? h("span", {}, badge("invalid", "invalid"), " broken: the controller was not judged")
+    : breach
+      ? h("span", {}, badge("breached", "invalid"), " broken, and judged anyway")
+      : h("span", {}, badge("kept", "pass"), " the rig kept its budget: the verdict stands");
+  const sec = section(
+    "The rig's timing budget",
+    h("p", { class: "muted" }, "A real-time run judges the controller only if the rig itself kept time: while the rig's loop stalls, the firmware's last command is held and the plant runs on."),
+    h(
+      "div",
+      { id: "budget" },
+      metaList([
+        ["Budget", state],
+        ["Longest stall allowed", b.max_stall_ms == null ? "—" : `${lateText(b.max_stall_ms)}${b.unstable_pole ? ` (the plant's unstable pole is ${num(b.unstable_pole, 4)} 1/s)` : ""}`],
+        ["Overrun rate allowed", b.max_overrun_rate == null ? "—" : `${num(100 * b.max_overrun_rate, 3)} % of the periods`],
+        ["On a breach", ON_BUDGET[b.on_budget] || b.on_budget || "—"],
+        ["Breach", breach ? h("span", { class: "fail-text", id: "budget-breach" }, breach) : "none"],
+        ["Stalls", `${total} in all`],
+      ]),
+    ),
+  );
+  if (!stalls.length) {
+    sec.append(h("p", { class: "muted", id: "stalls-none" }, total
+      ? `${total} stall(s) counted, none kept with the run.`
+      : `No stalls: the rig's loop never missed a whole period${report.breach && report.breach.kind === "stall" ? " (the breach was a late wake shorter than a period)" : ""}.`));
+    return sec;
+  }
+  sec.append(
+    h("h3", {}, "Stalls"),
+    total > stalls.length
+      ? h("p", { class: "message message-info", id: "stalls-kept" }, `${total} stalls in all, the worst ${stalls.length} kept (listed in time order).`)
+      : "",
+    h(
+      "div",
+      { class: "table-wrap scroll-y" },
+      h(
+        "table",
+        { class: "data compact", id: "stalls" },
+        h("caption", { class: "sr-only" }, "The rig's stalls, in time order"),
+        h("thead", {}, h("tr", {}, ["#", "At t [s]", "Woke late by", "Periods missed", "Over the budget"].map((c) => h("th", { scope: "col" }, c)))),
+        h(
+          "tbody",
+          {},
+          stalls.map((st, i) => {
+            const over = typeof b.max_stall_ms === "number" && st.late_ms > b.max_stall_ms;
+            return h(
+              "tr",
+              { class: over ? "stall-over" : null, dataset: { at: st.at_s } },
+              h("td", { class: "num" }, String(i + 1)),
+              h("td", { class: "num" }, num(st.at_s, 6)),
+              h("td", { class: "num" }, lateText(st.late_ms)),
+              h("td", { class: "num" }, String(st.missed)),
+              h("td", {}, over ? badge("over", "invalid") : "no"),
+            );
+          }),
+        ),
+      ),
+    ),
+  );
+  return sec;
+}
+
+/** Scalar facts of an object as `[term, value]` pairs, nested objects one level down. */
+function flatFacts(obj, prefix = "") {
+  const out = [];
+  for (const [k, v] of Object.entries(obj)) {
+    const key = prefix ? `${prefix}.${k}` : k;
+    if (v === null || v === undefined) out.push([key, "—"]);
+    else if (Array.isArray(v)) out.push([key, v.length ? v.map((x) => (typeof x === "object" ? JSON.stringify(x) : String(x))).join(", ") : "none"]);
+    else if (typeof v === "object") {
+      if (prefix) out.push([key, JSON.stringify(v)]);
+      else out.push(...flatFacts(v, key));
+    } else out.push([key, num(v)]);
+  }
+  return out;
+}
+
+/** The verdict of the host check, whatever its shape: a string, or `{max_rate_hz, reason}`. */
+function hostVerdictText(v) {
+  if (v === null || v === undefined) return "—";
+  if (typeof v !== "object") return String(v);
+  const parts = [];
+  if ("max_rate_hz" in v) parts.push(v.max_rate_hz == null ? "no rate held" : `highest rate held: ${num(v.max_rate_hz)} Hz`);
+  if (v.reason) parts.push(String(v.reason));
+  return parts.length ? parts.join(" — ") : JSON.stringify(v);
+}
+
+/**
+ * The host's real-time check at server start (`/api/health`'s `host`): its verdict and, per rate,
+ * the bare timer's figures (every scalar field the entries have, rate first).
+ */
+function hostCheckSection(check) {
+  const rates = Array.isArray(check.rates) ? check.rates.filter((r) => r && typeof r === "object") : [];
+  const cols = [];
+  for (const r of rates) {
+    for (const [k, v] of Object.entries(r)) {
+      if (!cols.includes(k) && (v === null || ["number", "boolean", "string"].includes(typeof v))) cols.push(k);
+    }
+  }
+  // The rate first, then numbers and flags, words (a breach) last.
+  const isWords = (k) => rates.some((r) => typeof r[k] === "string");
+  cols.sort((x, y) => (x === "rate_hz" ? -1 : y === "rate_hz" ? 1 : isWords(x) - isWords(y)));
+  const budget = check.budget && typeof check.budget === "object" ? check.budget : null;
+  return section(
+    "The host's real-time check (at server start)",
+    h("div", { id: "host-check" },
+      metaList([
+        ["Verdict", h("strong", { id: "host-verdict" }, hostVerdictText(check.verdict))],
+        budget && budget.max_stall_ms != null
+          ? ["Held to", `stalls up to ${lateText(budget.max_stall_ms)}${budget.max_overrun_rate != null ? `, overruns up to ${num(100 * budget.max_overrun_rate, 3)} %` : ""}`]
+          : null,
+        typeof check.steal_ms === "number" ? ["Hypervisor steal", `${num(check.steal_ms)} ms over the check`] : null,
+      ]),
+      rates.length
+        ? h("div", { class: "table-wrap" },
+          h("table", { class: "data compact", id: "host-rates" },
+            h("thead", {}, h("tr", {}, cols.map((c) => h("th", { scope: "col" }, c)))),
+            h("tbody", {}, rates.map((r) => h("tr", { class: r.held === false ? "stall-over" : null },
+              cols.map((c) => h("td", { class: typeof r[c] === "number" ? "num" : null }, num(r[c]))))))))
+        : h("p", { class: "muted" }, "No per-rate figures in the check.")),
+  );
 }
 

@@ -6,12 +6,17 @@
 
 use super::{Figure, Options, Target, quantile};
 use crate::rig::campaign;
+// The bare timer and the steal reading are `wiprig check-host`'s (`rig::host`): one
+// implementation, so this baseline and the host check measure the same thing. The PTY echo
+// waits for its deadlines the same way.
+pub(super) use crate::rig::host::sleep_then_spin;
+use crate::rig::host::{bare_timer, steal_ms};
 use crate::rig::link::LinkKind;
 use crate::rig::metrics::TimingMetrics;
 use crate::rig::realtime::loop_cpu;
 use crate::rig::spec::{CampaignSpec, TimingMode};
 use anyhow::Context;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The bench campaign as a real-time pty run at `rate_hz` for `duration_s`.
 pub fn realtime_spec(rate_hz: u32, duration_s: f64) -> CampaignSpec {
@@ -22,65 +27,6 @@ pub fn realtime_spec(rate_hz: u32, duration_s: f64) -> CampaignSpec {
     spec.scenarios[0].duration_s = duration_s;
     // Timing is what is measured here; the scenario's physics criteria stay as they are.
     spec
-}
-
-/// Time the hypervisor has taken from `cpu` since boot ("steal", /proc/stat), in ms; `None` off
-/// Linux or where the kernel does not account it. USER_HZ ticks: 10 ms resolution.
-fn steal_ms(cpu: usize) -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/stat").ok()?;
-    let name = format!("cpu{cpu}");
-    let line = stat
-        .lines()
-        .find(|l| l.split_whitespace().next() == Some(name.as_str()))?;
-    // cpuN user nice system idle iowait irq softirq steal ...
-    let ticks: f64 = line.split_whitespace().nth(8)?.parse().ok()?;
-    // SAFETY: sysconf has no preconditions.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    (hz > 0).then(|| ticks * 1e3 / hz as f64)
-}
-
-/// Jitter (us, sorted) of a loop that only waits for its deadlines: sleep until the spin window
-/// before (200 us, a quarter period at high rates), then spin, as the real-time loop does, on a
-/// thread with the same scheduling (SCHED_FIFO, memory locked, pinned to the last core, idle
-/// CPUs polling, where permitted).
-fn bare_timer(rate_hz: u32, duration: Duration) -> Vec<f64> {
-    let cpu = loop_cpu();
-    let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
-    std::thread::spawn(move || {
-        let claim = crate::rig::realtime::claim_realtime(cpu, true, period);
-        let out = bare_timer_loop(rate_hz, duration);
-        crate::rig::realtime::release_realtime(claim);
-        out
-    })
-    .join()
-    .expect("the bare timer thread panicked")
-}
-
-/// Sleeps until `spin` before `deadline` in one sleep, then spins to it: how the bare timer and
-/// the PTY echo meet their deadlines.
-pub(super) fn sleep_then_spin(deadline: Instant, spin: Duration) {
-    let now = Instant::now();
-    if now + spin < deadline {
-        std::thread::sleep(deadline - spin - now);
-    }
-    while Instant::now() < deadline {
-        std::hint::spin_loop();
-    }
-}
-
-fn bare_timer_loop(rate_hz: u32, duration: Duration) -> Vec<f64> {
-    let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
-    let spin = crate::rig::realtime::spin_window(period);
-    let n = (duration.as_secs_f64() * f64::from(rate_hz)) as u32;
-    let epoch = Instant::now() + period;
-    let mut out = Vec::with_capacity(n as usize);
-    for k in 0..n {
-        let deadline = epoch + period * k;
-        sleep_then_spin(deadline, spin);
-        out.push(Instant::now().duration_since(deadline).as_secs_f64() * 1e6);
-    }
-    out.sort_by(f64::total_cmp);
-    out
 }
 
 /// Runs the real-time pty run; its timing figures and what scheduling it got.
@@ -122,7 +68,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         let cpu = loop_cpu().unwrap_or(0);
         opts.say(format!("realtime: bare timer at {label}"));
         let steal_before = steal_ms(cpu);
-        let bare = bare_timer(rate_hz, Duration::from_secs_f64(duration_s));
+        let bare = bare_timer(rate_hz, Duration::from_secs_f64(duration_s)).late_us;
         let steal_bare = steal_ms(cpu).zip(steal_before).map(|(b, a)| b - a);
         opts.say(format!("realtime: pty run at {label}"));
         let steal_before = steal_ms(cpu);

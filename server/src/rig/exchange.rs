@@ -95,7 +95,7 @@ pub struct RunResult {
     /// criteria said, and it counts for nothing.
     pub invalid: Option<String>,
     /// The host facts a real-time run ran under (scheduling rights, kernel, governor).
-    pub host: Option<serde_json::Value>,
+    pub host: Option<super::host::HostFacts>,
     #[serde(skip)]
     pub series: Series,
 }

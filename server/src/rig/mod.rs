@@ -7,6 +7,7 @@ mod cpu_latency;
 pub mod criteria;
 mod exchange;
 pub mod faults;
+pub mod host;
 mod isolation;
 pub mod link;
 pub mod lockstep;

@@ -177,6 +177,9 @@ pub fn run(
     link: &mut dyn Link,
     tap: RunTap,
 ) -> Result<RunResult, RigError> {
+    // What the host offers a real-time loop, read before the loop claims any of it (reading
+    // takes well under a millisecond), so that the run's timing can be read against it.
+    let host = super::host::facts();
     let cpu = loop_cpu();
     // A firmware process the rig started goes on the first core, away from the loop's.
     let dut_sched_fifo = link.raise_dut_priority(cpu.map(|_| 0));
@@ -194,7 +197,10 @@ pub fn run(
                 claim.setup.core_isolated = core_isolated;
                 let result = run_loop(spec, index, link, claim.setup, tap);
                 release_realtime(claim);
-                result
+                result.map(|r| RunResult {
+                    host: Some(host),
+                    ..r
+                })
             })
             .map_err(|e| RigError::Link(super::link::LinkError::Io(e)))?
             .join()
