@@ -10,9 +10,17 @@
 //! max_runs_per_campaign = 1000
 //! max_duration_s = 600.0
 //! max_rate_hz = 10000
-//! max_body_bytes = 1048576
+//! max_body_bytes = 1048576    # a declared Content-Length above it is a 413 before any byte
+//! header_read_timeout_s = 10.0 # a request head (or the next one on a kept-alive connection)
+//!                              # must arrive within this, or the connection is closed
+//! body_read_timeout_s = 30.0   # a request body must arrive whole within this, or 408
+//! send_timeout_s = 60.0        # a response the client stops reading for this long is dropped
+//! max_connections = 4096       # open connections at once; lowered to fit the descriptor limit
+//! max_live_streams = 1024      # `/live` viewers at once (at most half the connections);
+//!                              # more get 503
 //!
-//! [[serial]]                  # the only devices a request may name
+//! [[serial]]                  # the only devices a request may name (`serial:f2808@460800`);
+//!                             # records and errors show the name, only the log the path
 //! name = "f2808"
 //! path = "/dev/ttyUSB0"
 //! max_baud = 3000000
@@ -55,6 +63,37 @@ pub struct Limits {
     pub max_rate_hz: u32,
     /// Largest request body.
     pub max_body_bytes: usize,
+    /// Longest wait for a request's head, from the connection's start or the end of the
+    /// previous response: a client that opens a connection and sends nothing (or half a head)
+    /// holds a descriptor only this long.
+    pub header_read_timeout_s: f64,
+    /// Longest wait for a whole request body, from the end of its head: a client that declares
+    /// a length and sends it slowly (or never) gets 408 then. A deadline for the whole body, not
+    /// per read, so a trickle of bytes cannot stretch it.
+    pub body_read_timeout_s: f64,
+    /// Longest a response may stall because the client stops reading it (a full socket buffer
+    /// that does not drain): the connection is dropped, so unread responses cannot pin
+    /// connections and their buffers.
+    pub send_timeout_s: f64,
+    /// Connections served at once. Lowered at start to what the process's descriptor limit
+    /// allows after a reserve for the database, PTYs and serial links. At the cap the
+    /// connection idle the longest (no request in progress) is closed to admit a new one; when
+    /// every connection has a request in progress, new ones wait in the kernel's backlog.
+    pub max_connections: usize,
+    /// `/api/runs/{id}/live` streams at once (each holds a connection for a whole run); more
+    /// are answered 503, so viewers cannot take every connection. At most half of
+    /// `max_connections` either way ([`Limits::live_streams`]).
+    pub max_live_streams: usize,
+}
+
+impl Limits {
+    /// The live streams served at once: `max_live_streams`, but never more than half the
+    /// connections, which must leave room for everything else.
+    pub fn live_streams(&self) -> usize {
+        self.max_live_streams
+            .min(self.max_connections.div_ceil(2))
+            .max(1)
+    }
 }
 
 impl Default for Limits {
@@ -64,6 +103,11 @@ impl Default for Limits {
             max_duration_s: 600.0,
             max_rate_hz: 10_000,
             max_body_bytes: 1 << 20,
+            header_read_timeout_s: 10.0,
+            body_read_timeout_s: 30.0,
+            send_timeout_s: 60.0,
+            max_connections: 4096,
+            max_live_streams: 1024,
         }
     }
 }
@@ -165,6 +209,23 @@ impl ServerConfig {
         if l.max_body_bytes < 1024 {
             return Err(invalid("limits.max_body_bytes", "must be at least 1024"));
         }
+        for (field, v) in [
+            ("limits.header_read_timeout_s", l.header_read_timeout_s),
+            ("limits.body_read_timeout_s", l.body_read_timeout_s),
+            ("limits.send_timeout_s", l.send_timeout_s),
+        ] {
+            // Below 10 ms a loaded machine would time out honest clients; above an hour a
+            // timeout no longer protects anything.
+            if !(0.01..=3600.0).contains(&v) {
+                return Err(invalid(field, "must be in 0.01..=3600 seconds"));
+            }
+        }
+        if !(1..=1_000_000).contains(&l.max_connections) {
+            return Err(invalid("limits.max_connections", "must be in 1..=1000000"));
+        }
+        if !(1..=1_000_000).contains(&l.max_live_streams) {
+            return Err(invalid("limits.max_live_streams", "must be in 1..=1000000"));
+        }
         for (i, d) in self.serial.iter().enumerate() {
             let field = format!("serial[{i}]");
             if d.name.is_empty() || d.name.contains(['/', '@', ':']) {
@@ -242,6 +303,29 @@ mod tests {
         assert!(e.to_string().contains("wokers"), "{e}");
         let e = ServerConfig::from_toml("[limits]\nmax_rate_hz = 0").unwrap_err();
         assert!(e.to_string().starts_with("limits.max_rate_hz"), "{e}");
+    }
+
+    #[test]
+    fn timeouts_and_connection_caps_are_checked() {
+        let c = ServerConfig::from_toml(
+            "[limits]\nheader_read_timeout_s = 2.5\nbody_read_timeout_s = 1\nmax_connections = 64",
+        )
+        .unwrap();
+        assert_eq!(c.limits.header_read_timeout_s, 2.5);
+        assert_eq!(c.limits.max_connections, 64);
+        // Viewers leave half the connections to everything else.
+        assert_eq!(c.limits.live_streams(), 32);
+        assert_eq!(Limits::default().live_streams(), 1024);
+        for (text, field) in [
+            ("header_read_timeout_s = 0", "limits.header_read_timeout_s"),
+            ("body_read_timeout_s = -1", "limits.body_read_timeout_s"),
+            ("send_timeout_s = nan", "limits.send_timeout_s"),
+            ("max_connections = 0", "limits.max_connections"),
+            ("max_live_streams = 0", "limits.max_live_streams"),
+        ] {
+            let e = ServerConfig::from_toml(&format!("[limits]\n{text}")).unwrap_err();
+            assert!(e.to_string().starts_with(field), "{text}: {e}");
+        }
     }
 
     #[test]

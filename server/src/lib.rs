@@ -5,6 +5,7 @@ pub mod api;
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod json_strict;
 pub mod rig;
 pub mod runner;
 pub mod simulate;

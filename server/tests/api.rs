@@ -68,7 +68,7 @@ fn a_preset_campaign_runs_is_stored_and_survives_a_restart() {
     );
     let (status, window) = server.json(
         "GET",
-        &format!("/api/runs/{on}/series?channels=theta&from=1&to=2&max_points=100000"),
+        &format!("/api/runs/{on}/series?channels=theta&from=1&to=2&max_points=10000"),
         None,
     );
     assert_eq!(status, 200);
@@ -91,9 +91,10 @@ fn a_preset_campaign_runs_is_stored_and_survives_a_restart() {
     };
     assert_eq!(change("max_tilt_rad"), "improvement");
     assert_eq!(change("tilt_bound_held"), "improvement");
-    let (status, csv) = server.request("GET", &format!("/api/runs/{on}/series.csv"), None);
+    // Streamed (chunked): `get_raw` undoes the transfer encoding.
+    let (status, _, csv) = server.get_raw(&format!("/api/runs/{on}/series.csv"));
     assert_eq!(status, 200);
-    assert_eq!(csv.lines().count(), 60_001);
+    assert_eq!(String::from_utf8(csv).unwrap().lines().count(), 60_001);
 
     // Restart on the same file: everything reads back.
     drop(server);

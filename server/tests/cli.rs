@@ -301,7 +301,9 @@ fn run_a_preset_exits_0_and_writes_json_and_junit() {
     assert_eq!(runs[1]["criteria"][0]["metric"], "tilt_bound_held");
     let xml = std::fs::read_to_string(&junit).unwrap();
     assert!(
-        xml.contains("<testsuite name=\"paper-b\" tests=\"7\" failures=\"0\" errors=\"0\" skipped=\"0\">"),
+        xml.contains(
+            "<testsuite name=\"paper-b\" tests=\"7\" failures=\"0\" errors=\"0\" skipped=\"0\">"
+        ),
         "{xml}"
     );
     let summary = String::from_utf8_lossy(&out.stderr);

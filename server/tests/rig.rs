@@ -235,7 +235,10 @@ fn a_realtime_run_on_the_pty_link_completes_and_reports_its_timing() {
     match r.verdict() {
         wiprig_server::rig::lockstep::RunVerdict::Invalid => {
             let why = r.invalid.as_deref().unwrap();
-            assert!(why.contains("late at t =") || why.contains("overran"), "{why}");
+            assert!(
+                why.contains("late at t =") || why.contains("overran"),
+                "{why}"
+            );
             eprintln!("note: the host stalled the rig: {why}");
         }
         _ => assert!(

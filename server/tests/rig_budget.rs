@@ -308,7 +308,10 @@ fn the_server_stores_an_invalid_run_counts_it_apart_and_compare_leaves_it_out() 
     assert!(run["run"]["budget"]["breach"]["kind"] == "stall", "{run}");
     // The DUT's metrics are still there, and the host facts the run ran under.
     assert!(run["run"]["metrics"]["max_tilt_deg"].is_number(), "{run}");
-    assert!(run["run"]["host"]["rights"]["sched_fifo"].is_boolean(), "{run}");
+    assert!(
+        run["run"]["host"]["rights"]["sched_fifo"].is_boolean(),
+        "{run}"
+    );
     assert!(run["run"]["host"]["cpus"].as_u64().unwrap() >= 1, "{run}");
     let (status, cmp) = server.json("GET", &format!("/api/compare?a=run:{id}&b=run:{id}"), None);
     assert_eq!(status, 200, "{cmp}");

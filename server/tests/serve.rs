@@ -189,7 +189,8 @@ fn configured_limits_and_the_serial_allowlist_refuse_with_the_field_named() {
         assert_eq!(v["error"]["field"], *field, "{body}: {v}");
     }
     // The allowlisted device by name: accepted, opened at its configured path (absent here, so
-    // the run ends in an error that names it).
+    // the run ends in an error that names the device, by its allowlist name: records are read
+    // without a token, so the path stays in the server's log).
     let body = r#"{"spec": {"name": "x", "link": "serial:board@460800", "scenarios": [{"name": "s", "duration_s": 1}]}}"#;
     let id = create(&server, body);
     let done = wait_done(&server, id);
@@ -200,7 +201,7 @@ fn configured_limits_and_the_serial_allowlist_refuse_with_the_field_named() {
         v["run"]["error"]
             .as_str()
             .unwrap()
-            .contains("/dev/wiprig-test-no-such-device"),
+            .contains("serial device `board`"),
         "{v}"
     );
 }

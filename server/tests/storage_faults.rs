@@ -55,7 +55,11 @@ impl Drop for DumpOnPanic {
 
 fn logged(log: &Mutex<Vec<String>>, needle: &str) -> Vec<String> {
     let lines = log.lock().unwrap();
-    lines.iter().filter(|l| l.contains(needle)).cloned().collect()
+    lines
+        .iter()
+        .filter(|l| l.contains(needle))
+        .cloned()
+        .collect()
 }
 
 /// A campaign of one real-time run of `duration_s` on the in-process link.
@@ -150,14 +154,21 @@ fn a_run_whose_end_meets_a_lock_held_by_another_process_is_stored_once_it_is_rel
         let mut c = sqlx::SqliteConnection::connect(&format!("sqlite:{}", db.display()))
             .await
             .unwrap();
-        sqlx::raw_sql("BEGIN EXCLUSIVE").execute(&mut c).await.unwrap();
+        sqlx::raw_sql("BEGIN EXCLUSIVE")
+            .execute(&mut c)
+            .await
+            .unwrap();
         c
     });
     let locked_at = Instant::now();
     // The run ends ~2 s in; its first attempt to store gives up at the 5 s busy timeout.
     let deadline = Instant::now() + Duration::from_secs(20);
     while logged(&log, &format!("run {run}: its end: not stored yet")).is_empty() {
-        assert!(Instant::now() < deadline, "no retry logged: {:?}", log.lock().unwrap());
+        assert!(
+            Instant::now() < deadline,
+            "no retry logged: {:?}",
+            log.lock().unwrap()
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_secs(2));
@@ -299,7 +310,12 @@ fn a_full_disk_refuses_new_work_with_507_and_keeps_what_was_stored() {
     };
     assert_eq!(refused.0, 507, "{}", refused.1);
     assert_eq!(refused.1["error"]["code"], "storage_full", "{}", refused.1);
-    assert!(refused.1["error"]["message"].as_str().unwrap().contains("disk"));
+    assert!(
+        refused.1["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("disk")
+    );
     let (status, v) = server.json("POST", "/api/campaigns", Some(r#"{"preset": "paper-b"}"#));
     assert_eq!(status, 507, "{v}");
     let (status, v) = server.json("POST", &format!("/api/campaigns/{first}/rerun"), None);
@@ -338,7 +354,10 @@ fn a_full_disk_during_a_run_ends_it_as_an_error_naming_the_disk_once() {
     let record = &v["runs"][0];
     assert_eq!(record["status"], "error", "{v}");
     let error = record["error"].as_str().unwrap();
-    assert!(error.contains("storage full") && error.contains("disk"), "{error}");
+    assert!(
+        error.contains("storage full") && error.contains("disk"),
+        "{error}"
+    );
     assert_eq!(
         logged(&log, &format!("run {run}")).len(),
         1,
@@ -407,5 +426,8 @@ fn an_error_at_open_is_printed_once_and_exits_2() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.matches("unable to open").count(), 1, "{err}");
-    assert!(err.contains("/nonexistent-wiprig-dir/sub/wiprig.db"), "{err}");
+    assert!(
+        err.contains("/nonexistent-wiprig-dir/sub/wiprig.db"),
+        "{err}"
+    );
 }

@@ -25,7 +25,7 @@ pub async fn require_token(
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "));
+        .and_then(bearer_token);
     let reason = match given {
         None => {
             "this server needs `Authorization: Bearer <token>` for requests that change something"
@@ -47,6 +47,15 @@ pub async fn require_token(
     response
 }
 
+/// The token of an `Authorization` value of the Bearer scheme. Auth schemes are
+/// case-insensitive (RFC 7235 §2.1: `bearer x` and `BEARER x` are `Bearer x`), and one or more
+/// spaces separate the scheme from the token (RFC 6750 §2.1).
+fn bearer_token(value: &str) -> Option<&str> {
+    let (scheme, token) = value.split_once(' ')?;
+    let token = token.trim_start_matches(' ');
+    (scheme.eq_ignore_ascii_case("bearer") && !token.is_empty()).then_some(token)
+}
+
 /// Compares without stopping at the first difference, so response time says nothing about how
 /// much of a guess was right.
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
@@ -58,6 +67,16 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_bearer_scheme_is_case_insensitive() {
+        for v in ["Bearer tok", "bearer tok", "BEARER tok", "bEaReR   tok"] {
+            assert_eq!(super::bearer_token(v), Some("tok"), "{v}");
+        }
+        for v in ["Basic tok", "Bearertok", "Bearer ", "Bearer", "tok"] {
+            assert_eq!(super::bearer_token(v), None, "{v}");
+        }
+    }
+
     #[test]
     fn constant_time_eq_is_equality() {
         assert!(super::constant_time_eq(b"secret-token", b"secret-token"));

@@ -10,8 +10,9 @@ use crate::rig::presets;
 use crate::rig::spec::CampaignSpec;
 use crate::rig::sweep;
 use crate::store::{CampaignFilter, CampaignId, CampaignStatus, NewRun};
-use axum::extract::{Path, Query, State};
-use axum::http::{StatusCode, header};
+use axum::body::Bytes;
+use axum::extract::{FromRequest, Path, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::IntoResponse;
 use axum::routing::get;
 use axum::{Json, Router};
@@ -46,16 +47,46 @@ pub(super) struct CreateCampaign {
                headers(("location" = String, description = "The campaign's URL"))),
               (status = 400, description = "The spec is invalid or over a limit; `error.field` names it", body = ErrorBody),
               (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
-              (status = 413, description = "The body is over the size limit", body = ErrorBody),
+              (status = 408, description = "The body did not arrive within the read timeout (`limits.body_read_timeout_s`)", body = ErrorBody),
+              (status = 413, description = "The body is over the size limit (`limits.max_body_bytes`), refused before it is read when its declared length is", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
               (status = 503, description = "The server is shutting down", body = ErrorBody)))]
 pub(super) async fn create(
     State(state): State<AppState>,
-    body: Result<Json<CreateCampaign>, axum::extract::rejection::JsonRejection>,
+    headers: HeaderMap,
+    bytes: Result<Bytes, axum::extract::rejection::BytesRejection>,
 ) -> Result<impl IntoResponse, ApiError> {
+    let bytes = bytes.map_err(|e| ApiError {
+        status: e.status(),
+        ..ApiError::bad_request("body", e.body_text())
+    })?;
+    // The bytes are kept (shared, not copied) for the duplicate-key check; axum's `Json` still
+    // checks the content type and parses, so its refusals read as they always did.
+    let mut request = axum::extract::Request::new(axum::body::Body::from(bytes.clone()));
+    *request.headers_mut() = headers;
+    let parsed = Json::<CreateCampaign>::from_request(request, &()).await;
+    // A duplicate key is named as such, also where it makes the body's own schema fail
+    // (`"link"` twice is "duplicate field" to serde); not in a body that is no JSON request.
+    let foreign = parsed.as_ref().is_err_and(|e| {
+        matches!(
+            e.status(),
+            StatusCode::PAYLOAD_TOO_LARGE | StatusCode::UNSUPPORTED_MEDIA_TYPE
+        )
+    });
+    if !foreign {
+        crate::json_strict::check_unique_keys(&bytes).map_err(|dup| {
+            // Inside the spec, fields are named from the spec, as the spec's other errors are.
+            let field = dup
+                .path
+                .strip_prefix("spec.")
+                .unwrap_or(&dup.path)
+                .to_string();
+            ApiError::bad_request(field, dup.to_string())
+        })?;
+    }
     // Keep the rejection's status for an oversized body (413) or a wrong content type (415);
     // JSON that does not parse or does not fit the schema is one kind of mistake: 400.
-    let Json(req) = body.map_err(|e| {
+    let Json(req) = parsed.map_err(|e| {
         let status = match e.status() {
             s @ (StatusCode::PAYLOAD_TOO_LARGE | StatusCode::UNSUPPORTED_MEDIA_TYPE) => s,
             _ => StatusCode::BAD_REQUEST,
@@ -136,21 +167,27 @@ async fn start(
             ));
         }
     }
-    let id = state.store.create_campaign(&spec, preset).await?;
-    let mut run_ids = Vec::with_capacity(plans.len());
-    for (i, (plan, single)) in plans.iter().zip(&singles).enumerate() {
-        let link = single.link.to_string();
-        let run = NewRun {
-            campaign_id: id,
+    let links: Vec<String> = singles.iter().map(|s| s.link.to_string()).collect();
+    let runs: Vec<NewRun> = plans
+        .iter()
+        .zip(&singles)
+        .zip(&links)
+        .enumerate()
+        .map(|(i, ((plan, single), link))| NewRun {
+            campaign_id: 0,
             ordinal: i as u32,
             label: &plan.label,
             sweep_values: &plan.values,
             run_spec: single,
             seed: single.seed,
-            link: &link,
-        };
-        run_ids.push(state.store.create_run(run).await?);
-    }
+            link,
+        })
+        .collect();
+    // One transaction: a storage fault leaves neither a campaign nor any of its runs behind.
+    let (id, run_ids) = state
+        .store
+        .create_campaign_with_runs(&spec, preset, &runs)
+        .await?;
     state.runner.submit(
         id,
         run_ids.into_iter().zip(singles).collect(),
@@ -164,15 +201,17 @@ async fn start(
     ))
 }
 
-/// The campaign a path names: 400 for an id that is not a number, 404 for an unknown one.
-/// A serial link may only name a device of the config's allowlist (by name or exact path); it
-/// is rewritten to the allowlisted path, so a request can never open an arbitrary one.
+/// A serial link may only name a device of the config's allowlist (by name or exact path). It
+/// is rewritten to the allowlist's name, which the link opens through the device table
+/// [`AppState::new`](super::AppState::new) registered: a request can never open an arbitrary
+/// device, and the stored spec, the run records and their errors show the name, not the path
+/// (they are readable without a token).
 fn resolve_serial(config: &ServerConfig, link: &mut LinkKind) -> Result<(), ApiError> {
     if let LinkKind::Serial { path, baud } = link {
         let device = config
             .serial_device(path, *baud)
             .map_err(|e| ApiError::bad_request("link", e))?;
-        *path = device.path.to_string_lossy().into_owned();
+        path.clone_from(&device.name);
     }
     Ok(())
 }
@@ -202,6 +241,7 @@ fn check_limits(limits: &Limits, spec: &CampaignSpec) -> Result<(), ApiError> {
     Ok(())
 }
 
+/// The campaign a path names: 400 for an id that is not a number, 404 for an unknown one.
 async fn campaign_by_id(state: &AppState, id: &str) -> Result<crate::store::CampaignRow, ApiError> {
     let id: CampaignId = id
         .parse()
@@ -332,6 +372,8 @@ pub(super) async fn get_one(
                 "label": r.label,
                 "status": r.status,
                 "passed": r.passed,
+                "verdict": r.verdict,
+                "invalid": r.invalid,
                 "sweep_values": r.sweep_values,
                 "mode": r.run_spec.pointer("/timing/mode"),
                 "firmware": r.firmware,

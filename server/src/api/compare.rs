@@ -11,7 +11,7 @@ use axum::routing::get;
 use axum::{Json, Router};
 use serde::Deserialize;
 use serde_json::{Value, json};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 pub fn router() -> Router<AppState> {
     Router::new().route("/compare", get(compare))
@@ -99,7 +99,20 @@ fn diff(
     (rows, regressions, improvements)
 }
 
-async fn runs_of(state: &AppState, side: Side) -> Result<Vec<(String, RunId)>, ApiError> {
+/// One compared run: its label, id, and why it cannot be compared (an invalid run: the rig
+/// broke its timing budget, so its metrics say nothing about the DUT).
+struct Compared {
+    label: String,
+    id: RunId,
+    invalid: Option<String>,
+}
+
+async fn runs_of(state: &AppState, side: Side) -> Result<Vec<Compared>, ApiError> {
+    let compared = |r: crate::store::RunRow| Compared {
+        label: r.label,
+        id: r.id,
+        invalid: r.invalid,
+    };
     match side {
         Side::Run(id) => {
             let run = state
@@ -107,7 +120,7 @@ async fn runs_of(state: &AppState, side: Side) -> Result<Vec<(String, RunId)>, A
                 .get_run(id)
                 .await?
                 .ok_or_else(|| ApiError::not_found("run", id))?;
-            Ok(vec![(run.label, id)])
+            Ok(vec![compared(run)])
         }
         Side::Campaign(id) => {
             state
@@ -120,14 +133,27 @@ async fn runs_of(state: &AppState, side: Side) -> Result<Vec<(String, RunId)>, A
                 .list_runs(id)
                 .await?
                 .into_iter()
-                .map(|r| (r.label, r.id))
+                .map(compared)
                 .collect())
         }
     }
 }
 
+/// Leaves out the invalid runs of one side, saying which and why.
+fn judged(side: &str, runs: Vec<Compared>, excluded: &mut Vec<Value>) -> Vec<(String, RunId)> {
+    runs.into_iter()
+        .filter_map(|r| match r.invalid {
+            Some(why) => {
+                excluded.push(json!({"side": side, "run": r.id, "label": r.label, "reason": format!("invalid: {why}")}));
+                None
+            }
+            None => Some((r.label, r.id)),
+        })
+        .collect()
+}
+
 #[utoipa::path(get, path = "/api/compare", tag = "compare", params(CompareQuery),
-    responses((status = 200, description = "Metric-by-metric differences of b against a, each `same`, `regression`, `improvement` or `changed`", body = Object),
+    responses((status = 200, description = "Metric-by-metric differences of b against a, each `same`, `regression`, `improvement` or `changed`; invalid runs (the rig broke its timing budget) are left out and listed in `excluded`", body = Object),
               (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
 pub(super) async fn compare(
     State(state): State<AppState>,
@@ -143,18 +169,32 @@ pub(super) async fn compare(
         ));
     }
     let (runs_a, runs_b) = (runs_of(&state, a).await?, runs_of(&state, b).await?);
-    // Two single runs compare directly; campaigns pair their runs by label.
+    // An invalid run's metrics are not the DUT's: it is left out, and the answer says so.
+    let mut excluded = Vec::new();
+    let runs_a = judged("a", runs_a, &mut excluded);
+    let runs_b = judged("b", runs_b, &mut excluded);
+    // Two single runs compare directly; campaigns pair their runs by label (the first run of
+    // b with it, as a label could repeat). By a map: two campaigns of a thousand runs each
+    // would otherwise cost a million label comparisons per request.
     let pairs: Vec<(String, RunId, RunId)> = match (a, b) {
-        (Side::Run(_), Side::Run(_)) => vec![(runs_a[0].0.clone(), runs_a[0].1, runs_b[0].1)],
-        _ => runs_a
-            .iter()
-            .filter_map(|(label, ra)| {
-                runs_b
-                    .iter()
-                    .find(|(l, _)| l == label)
-                    .map(|(_, rb)| (label.clone(), *ra, *rb))
-            })
-            .collect(),
+        (Side::Run(_), Side::Run(_)) => match (runs_a.first(), runs_b.first()) {
+            (Some((label, ra)), Some((_, rb))) => vec![(label.clone(), *ra, *rb)],
+            _ => Vec::new(),
+        },
+        _ => {
+            let mut by_label: HashMap<&str, RunId> = HashMap::with_capacity(runs_b.len());
+            for (label, rb) in &runs_b {
+                by_label.entry(label.as_str()).or_insert(*rb);
+            }
+            runs_a
+                .iter()
+                .filter_map(|(label, ra)| {
+                    by_label
+                        .get(label.as_str())
+                        .map(|rb| (label.clone(), *ra, *rb))
+                })
+                .collect()
+        }
     };
     let (mut out, mut total_reg, mut total_imp) = (Vec::new(), 0, 0);
     for (label, ra, rb) in pairs {
@@ -168,6 +208,6 @@ pub(super) async fn compare(
         out.push(json!({"label": label, "a": ra, "b": rb, "regressions": reg, "improvements": imp, "metrics": rows}));
     }
     Ok(Json(
-        json!({"a": q.a, "b": q.b, "regressions": total_reg, "improvements": total_imp, "pairs": out}),
+        json!({"a": q.a, "b": q.b, "regressions": total_reg, "improvements": total_imp, "pairs": out, "excluded": excluded}),
     ))
 }

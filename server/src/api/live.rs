@@ -13,6 +13,7 @@ use crate::runner::live::LiveEvent;
 use crate::store::{RunId, RunStatus};
 use axum::Router;
 use axum::extract::{Path, State};
+use axum::http::StatusCode;
 use axum::response::IntoResponse;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::routing::get;
@@ -26,13 +27,19 @@ pub fn router() -> Router<AppState> {
     Router::new().route("/runs/{id}/live", get(live))
 }
 
-/// How often a viewer of a queued run checks whether it has started.
+/// How often a viewer of a queued run checks whether it has started (in memory, cheap).
 const QUEUED_POLL: Duration = Duration::from_millis(200);
+/// Every how many of those checks it also reads the run's status from the store (to see it
+/// cancelled or failed before it started): a query per viewer every 200 ms would let a crowd
+/// of viewers of a queued run load the database the runs write to. A run that starts and ends
+/// between two checks is seen ended within a second.
+const STORE_POLL_EVERY: u32 = 5;
 
 #[utoipa::path(get, path = "/api/runs/{id}/live", tag = "runs",
     params(("id" = i64, Path, description = "Run id")),
     responses((status = 200, description = "Server-Sent Events: `status`, then `samples` ({channels, rows}, 50 rows per second of rig time) while it runs, `lagged` when this viewer fell behind, `end` ({status})", content_type = "text/event-stream", body = String),
-              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
+              (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody),
+              (status = 503, description = "As many streams as the server serves at once are open (`limits.max_live_streams`)", body = ErrorBody)))]
 pub(super) async fn live(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -43,9 +50,25 @@ pub(super) async fn live(
         .get_run(id)
         .await?
         .ok_or_else(|| ApiError::not_found("run", id))?;
+    // A stream holds its connection for the whole run: past the cap, refuse rather than let
+    // viewers take every connection of the server.
+    let slot = state
+        .live_slots
+        .clone()
+        .try_acquire_owned()
+        .map_err(|_| ApiError {
+            status: StatusCode::SERVICE_UNAVAILABLE,
+            code: "busy",
+            message: format!(
+                "{} live streams are open, as many as this server serves at once; try again later",
+                state.config.limits.live_streams()
+            ),
+            field: None,
+        })?;
     let (tx, rx) = mpsc::channel(16);
     let first = run.status;
     tokio::spawn(async move {
+        let _slot = slot;
         let runner = state.runner.clone();
         tokio::select! {
             _ = stream_run(&state, id, first, &tx) => {}
@@ -73,6 +96,7 @@ async fn stream_run(state: &AppState, id: RunId, first: RunStatus, tx: &Tx) {
         return;
     }
     let mut status = first;
+    let mut polls = 0u32;
     let mut events = loop {
         // Subscribe before re-reading the status: a run that starts in between is not missed.
         if let Some(rx) = state.runner.live().subscribe(id) {
@@ -83,12 +107,15 @@ async fn stream_run(state: &AppState, id: RunId, first: RunStatus, tx: &Tx) {
             return;
         }
         tokio::time::sleep(QUEUED_POLL).await;
-        match state.store.get_run(id).await {
-            Ok(Some(run)) => status = run.status,
-            _ => return,
-        }
         if tx.is_closed() {
             return;
+        }
+        polls += 1;
+        if polls.is_multiple_of(STORE_POLL_EVERY) {
+            match state.store.get_run(id).await {
+                Ok(Some(run)) => status = run.status,
+                _ => return,
+            }
         }
     };
     loop {

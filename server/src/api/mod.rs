@@ -1,17 +1,20 @@
-//! The REST API under `/api`. One router per resource; shared state through axum `State`.
-//! What exists so far: health, model, presets, campaigns (create from a preset or spec, list,
-//! get) and runs (record, decimated series, CSV). Cancel/rerun, live SSE, compare, OpenAPI and
-//! the dashboard join it in the next issues.
+//! The REST API under `/api`. One router per resource; shared state through axum `State`:
+//! health, model, presets, campaigns (create from a preset or spec, list, get, cancel, rerun),
+//! runs (record, decimated series, CSV, live SSE), compare, the OpenAPI document and the
+//! dashboard. [`serve`] runs it behind a listener with read timeouts and a connection cap.
 
 mod auth;
+mod body;
 mod campaigns;
 mod compare;
 mod error;
+mod listen;
 mod live;
 mod model;
 pub mod openapi;
 mod presets;
 mod runs;
+mod send_deadline;
 pub mod series_cache;
 
 pub use error::ApiError;
@@ -24,6 +27,7 @@ use axum::extract::DefaultBodyLimit;
 use axum::{Json, Router, routing::get};
 use serde_json::{Value, json};
 use std::sync::Arc;
+use tokio::sync::Semaphore;
 
 /// What every handler shares.
 #[derive(Clone)]
@@ -33,19 +37,38 @@ pub struct AppState {
     pub config: Arc<ServerConfig>,
     /// Decimated series of finished runs (immutable, so cached as response bytes).
     pub series_cache: Arc<series_cache::SeriesCache>,
+    /// Slots for the requests that decode a run's chunks (uncached series, CSV): each uses
+    /// every core already, so more at once only share the CPU with the rig's loops and each
+    /// other; the rest wait their turn.
+    pub decode_slots: Arc<Semaphore>,
+    /// Slots for `/live` streams ([`crate::config::Limits::live_streams`]).
+    pub live_slots: Arc<Semaphore>,
 }
+
+/// Chunk-decoding requests served at once.
+const DECODE_SLOTS: usize = 2;
 
 /// Bytes of decimated-series responses kept (a 2000-point, 6-channel window is ~0.4 MB).
 const SERIES_CACHE_BYTES: usize = 64 << 20;
 
 impl AppState {
     /// The state of a server with `config`; its queue runs `config.workers` lockstep runs at once.
+    /// Its serial allowlist becomes the device table links open by name, so records and errors
+    /// name a device as the request did (`serial:f2808@460800`), never by its path.
     pub fn new(store: Store, config: ServerConfig) -> Self {
+        crate::rig::link::set_serial_devices(
+            config
+                .serial
+                .iter()
+                .map(|d| (d.name.clone(), d.path.clone())),
+        );
         Self {
             runner: Runner::new(store.clone(), config.workers),
             store,
+            live_slots: Arc::new(Semaphore::new(config.limits.live_streams())),
             config: Arc::new(config),
             series_cache: Arc::new(series_cache::SeriesCache::new(SERIES_CACHE_BYTES)),
+            decode_slots: Arc::new(Semaphore::new(DECODE_SLOTS)),
         }
     }
 }
@@ -61,6 +84,11 @@ pub fn router(state: AppState) -> Router {
         .merge(runs::router())
         .merge(live::router())
         .merge(compare::router())
+        // The last layer runs first: the token is checked before a body is read.
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            body::read_body,
+        ))
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),
             auth::require_token,
@@ -80,13 +108,12 @@ pub(crate) async fn health() -> Json<Value> {
 }
 
 /// Serves the API on `listener` until `shutdown` completes (passed in, mini-redis style, so
-/// tests and the binary decide what ends the server).
+/// tests and the binary decide what ends the server), with the timeouts and the connection cap
+/// of `state.config.limits` (see [`listen`]).
 pub async fn serve(
     listener: tokio::net::TcpListener,
     state: AppState,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    axum::serve(listener, router(state))
-        .with_graceful_shutdown(shutdown)
-        .await
+    listen::serve(listener, state, shutdown).await
 }

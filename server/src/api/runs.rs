@@ -58,31 +58,58 @@ pub(super) struct SeriesQuery {
     from: Option<f64>,
     /// Window end (exclusive), seconds.
     to: Option<f64>,
-    /// Points per channel after min/max decimation (2..=100000, default 2000).
+    /// Points per channel after min/max decimation (2..=10000, default 2000).
     max_points: Option<usize>,
 }
 
-/// Upper bound on points per channel a client may ask for (a browser draws a few thousand).
-const MAX_POINTS: usize = 100_000;
+/// Upper bound on points per channel a client may ask for. A browser draws a few thousand (the
+/// dashboard asks at most 4000) and min/max decimation keeps every peak at any count, so more
+/// only makes responses bigger (10000 points of 11 channels are ~4 MB of JSON) and lets each
+/// count be a cache entry of its own. Full rate is the CSV's job.
+const MAX_POINTS: usize = 10_000;
 
+/// A name from a request, shortened for an error message (a request may send kilobytes).
+fn shown(name: &str) -> String {
+    const MAX: usize = 32;
+    match name.char_indices().nth(MAX) {
+        Some((cut, _)) => format!("{}...", &name[..cut]),
+        None => name.to_string(),
+    }
+}
+
+/// The channels a request names, each known and named once, in [`CHANNELS`] order (the
+/// response is keyed by name, so the order asked for changes nothing, and one order means one
+/// cache entry). Each channel is decoded and decimated once per request: a repeated name would
+/// multiply that work for nothing, so it is refused, as an unknown one is, at the first.
 fn channels_of(list: Option<&str>) -> Result<Vec<&'static str>, ApiError> {
     let Some(list) = list.filter(|s| !s.is_empty()) else {
         return Ok(CHANNELS.to_vec());
     };
-    list.split(',')
-        .map(|name| {
-            CHANNELS
-                .iter()
-                .copied()
-                .find(|c| *c == name)
-                .ok_or_else(|| {
-                    ApiError::bad_request(
-                        "channels",
-                        format!("unknown channel `{name}` (known: {})", CHANNELS.join(", ")),
-                    )
-                })
-        })
-        .collect()
+    let mut named = [false; CHANNELS.len()];
+    for name in list.split(',') {
+        let Some(i) = CHANNELS.iter().position(|c| *c == name) else {
+            return Err(ApiError::bad_request(
+                "channels",
+                format!(
+                    "unknown channel `{}` (known: {})",
+                    shown(name),
+                    CHANNELS.join(", ")
+                ),
+            ));
+        };
+        if named[i] {
+            return Err(ApiError::bad_request(
+                "channels",
+                format!("`{name}` is named twice; name each channel once"),
+            ));
+        }
+        named[i] = true;
+    }
+    Ok(CHANNELS
+        .iter()
+        .zip(named)
+        .filter_map(|(c, n)| n.then_some(*c))
+        .collect())
 }
 
 /// Min/max decimation: each bucket of samples contributes its minimum and its maximum, in time
@@ -217,6 +244,12 @@ async fn decimated(
     if !wanted.contains(&"t") {
         wanted.push("t");
     }
+    // Decoding and decimating take every core: a few at a time, the rest wait their turn.
+    let _slot = state
+        .decode_slots
+        .acquire()
+        .await
+        .expect("the decode semaphore is never closed");
     let data = state
         .store
         .read_series_pieces(id, &wanted, from, to)
@@ -250,7 +283,7 @@ async fn decimated(
 
 #[utoipa::path(get, path = "/api/runs/{id}/series.csv", tag = "runs",
     params(("id" = i64, Path, description = "Run id")),
-    responses((status = 200, description = "Every channel at full rate, one sample per line, a header row", content_type = "text/csv", body = String),
+    responses((status = 200, description = "Every channel at full rate, one sample per line, a header row (streamed)", content_type = "text/csv", body = String),
               (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody)))]
 pub(super) async fn series_csv(
     State(state): State<AppState>,
@@ -262,10 +295,98 @@ pub(super) async fn series_csv(
         .get_run(id)
         .await?
         .ok_or_else(|| ApiError::not_found("run", id))?;
-    let data = state.store.read_series(id, &CHANNELS, None, None).await?;
-    let columns: Vec<&[f64]> = CHANNELS.iter().map(|c| data[*c].as_slice()).collect();
-    let csv = crate::rig::series::csv_of(&columns);
-    Ok(([(header::CONTENT_TYPE, "text/csv")], csv))
+    let windows = {
+        let _slot = state
+            .decode_slots
+            .acquire()
+            .await
+            .expect("the decode semaphore is never closed");
+        csv_windows(&state, id).await?
+    };
+    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(1);
+    tokio::spawn(async move {
+        for (k, (from, to)) in windows.into_iter().enumerate() {
+            let part = csv_part(&state, id, from, to, k == 0).await;
+            if let Err(e) = &part {
+                // The status line is long gone: the body ends without its last chunk, which
+                // a client sees as an incomplete transfer. The reason goes to the log.
+                eprintln!("wiprig: run {id}: CSV export stopped: {e}");
+            }
+            let failed = part.is_err();
+            if tx.send(part.map_err(std::io::Error::other)).await.is_err() || failed {
+                return;
+            }
+        }
+    });
+    let body = axum::body::Body::from_stream(tokio_stream::wrappers::ReceiverStream::new(rx));
+    Ok(([(header::CONTENT_TYPE, "text/csv")], body))
+}
+
+/// Chunks of the store per CSV part: ~2.5 MB of text, so an export holds a few parts in memory
+/// however long the run (a whole 10 kHz, 600 s run would be ~1.4 GB of CSV).
+const CSV_PART_CHUNKS: usize = 2;
+
+/// The `[from, to)` windows of the CSV's parts: cut at chunk starts (so no chunk is decoded
+/// twice), the first and last open so nothing before or after is missed (a running run's last
+/// part includes what was stored since `t` was read).
+async fn csv_windows(
+    state: &AppState,
+    id: RunId,
+) -> Result<Vec<(Option<f64>, Option<f64>)>, ApiError> {
+    // Only `t`, one twelfth of the run, and only the chunks' first times are kept.
+    let t = state
+        .store
+        .read_series_pieces(id, &["t"], None, None)
+        .await?;
+    let starts: Vec<f64> = t
+        .get("t")
+        .into_iter()
+        .flatten()
+        .step_by(CSV_PART_CHUNKS)
+        .skip(1)
+        .filter_map(|piece| piece.first().copied())
+        .collect();
+    let mut windows = Vec::with_capacity(starts.len() + 1);
+    let mut from = None;
+    for start in starts {
+        windows.push((from, Some(start)));
+        from = Some(start);
+    }
+    windows.push((from, None));
+    Ok(windows)
+}
+
+/// One part of the CSV: the window's rows, with the header row if it is the first.
+async fn csv_part(
+    state: &AppState,
+    id: RunId,
+    from: Option<f64>,
+    to: Option<f64>,
+    first: bool,
+) -> Result<Bytes, String> {
+    let _slot = state
+        .decode_slots
+        .acquire()
+        .await
+        .expect("the decode semaphore is never closed");
+    let data = state
+        .store
+        .read_series(id, &CHANNELS, from, to)
+        .await
+        .map_err(|e| e.to_string())?;
+    tokio::task::spawn_blocking(move || {
+        let columns: Vec<&[f64]> = CHANNELS.iter().map(|c| data[*c].as_slice()).collect();
+        let csv = Bytes::from(crate::rig::series::csv_of(&columns));
+        // `csv_of` writes the header row every time; the parts after the first go without.
+        let header = if first {
+            0
+        } else {
+            CHANNELS.join(",").len() + 1
+        };
+        csv.slice(header..)
+    })
+    .await
+    .map_err(|e| format!("formatting failed: {e}"))
 }
 
 #[cfg(test)]

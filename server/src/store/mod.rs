@@ -377,8 +377,20 @@ impl Store {
         .bind(serde_json::to_string(&result.faults)?)
         .bind(error)
         .bind(result.invalid.as_deref())
-        .bind(result.budget.as_ref().map(serde_json::to_string).transpose()?)
-        .bind(result.host.as_ref().map(serde_json::to_string).transpose()?)
+        .bind(
+            result
+                .budget
+                .as_ref()
+                .map(serde_json::to_string)
+                .transpose()?,
+        )
+        .bind(
+            result
+                .host
+                .as_ref()
+                .map(serde_json::to_string)
+                .transpose()?,
+        )
         .execute(&mut *tx)
         .await?;
         if done.rows_affected() != 1 {

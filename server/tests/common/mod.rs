@@ -265,12 +265,14 @@ impl Server {
             .stderr(Stdio::piped());
         if let Some((soft, hard)) = nofile {
             use std::os::unix::process::CommandExt;
+            #[allow(clippy::unnecessary_cast)]
+            let (soft, hard) = (soft as libc::rlim_t, hard as libc::rlim_t);
             // SAFETY: between fork and exec only setrlimit runs, which is async-signal-safe.
             unsafe {
                 command.pre_exec(move || {
                     let limit = libc::rlimit {
-                        rlim_cur: soft as libc::rlim_t,
-                        rlim_max: hard as libc::rlim_t,
+                        rlim_cur: soft,
+                        rlim_max: hard,
                     };
                     if libc::setrlimit(libc::RLIMIT_NOFILE, &limit) != 0 {
                         return Err(std::io::Error::last_os_error());
@@ -318,5 +320,8 @@ pub fn raise_own_nofile() -> (u64, u64) {
             }
         }
     }
-    (limit.rlim_cur as u64, limit.rlim_max as u64)
+    // `rlim_t` is `u64` on Linux but not on every target.
+    #[allow(clippy::unnecessary_cast)]
+    let pair = (limit.rlim_cur as u64, limit.rlim_max as u64);
+    pair
 }

@@ -6,11 +6,13 @@
 //! the lockstep loop identical whatever the transport, which is what makes the links' results
 //! comparable.
 
+mod devices;
 mod in_process;
 mod noise;
 mod pty;
 mod wire;
 
+pub use devices::set_serial_devices;
 pub use in_process::InProcessLink;
 pub(crate) use noise::LineNoise;
 pub use pty::{FirmwareCommand, PtyLink, SerialLink};
@@ -38,7 +40,8 @@ pub enum LinkKind {
     InProcess,
     Wire,
     Pty,
-    /// A real serial device: path and baud rate.
+    /// A real serial device: path (or, in the server, the allowlist name it opens by) and
+    /// baud rate.
     Serial {
         path: String,
         baud: u32,

@@ -120,13 +120,34 @@ fn current_thread_runtime() -> Result<tokio::runtime::Runtime, LinkError> {
 pub struct SerialLink(StreamLink);
 
 impl SerialLink {
-    pub fn open(path: &str, baud: u32) -> Result<Self, LinkError> {
+    /// Opens `device`: a path, or a name of the server's device table
+    /// ([`super::set_serial_devices`]). A named device's errors name it, not its path (the
+    /// error goes into records anyone may read); the path goes to the server log.
+    pub fn open(device: &str, baud: u32) -> Result<Self, LinkError> {
         let runtime = current_thread_runtime()?;
+        let named = match super::devices::serial_device(device) {
+            super::devices::Device::Path => None,
+            super::devices::Device::Named(path) => Some(path),
+            super::devices::Device::Unknown => {
+                return Err(LinkError::Open(format!(
+                    "serial device `{device}` is not in this server's allowlist"
+                )));
+            }
+        };
+        let path = named
+            .as_ref()
+            .map_or_else(|| device.to_string(), |p| p.to_string_lossy().into_owned());
         let port = {
             let _guard = runtime.enter();
-            tokio_serial::new(path, baud)
+            tokio_serial::new(&path, baud)
                 .open_native_async()
-                .map_err(|e| LinkError::Open(format!("{path}: {e}")))?
+                .map_err(|e| match &named {
+                    Some(_) => {
+                        eprintln!("wiprig: serial device `{device}` ({path}): {e}");
+                        LinkError::Open(format!("serial device `{device}`: {e}"))
+                    }
+                    None => LinkError::Open(format!("{path}: {e}")),
+                })?
         };
         Ok(Self(StreamLink {
             runtime,
