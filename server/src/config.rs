@@ -5,6 +5,7 @@
 //! db = "wiprig.db"
 //! token = "change-me"         # bearer token for every mutating request
 //! workers = 2                 # lockstep runs at once (real-time/serial runs are exclusive)
+//! host_check_s = 0.25         # seconds per rate of the host's real-time check at start (0: off)
 //!
 //! [limits]
 //! max_runs_per_campaign = 1000
@@ -131,6 +132,10 @@ pub struct ServerConfig {
     pub db: String,
     pub token: Option<String>,
     pub workers: usize,
+    /// Seconds per rate (1, 2, 5, 10 kHz) of the host's real-time check at start
+    /// (`wiprig check-host`'s bare timer), shown in `/api/health` and on the timing page; 0
+    /// skips it. No run starts while it runs.
+    pub host_check_s: f64,
     pub limits: Limits,
     pub serial: Vec<SerialDevice>,
 }
@@ -142,6 +147,7 @@ impl Default for ServerConfig {
             db: "wiprig.db".into(),
             token: None,
             workers: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            host_check_s: 0.25,
             limits: Limits::default(),
             serial: Vec::new(),
         }
@@ -190,11 +196,19 @@ impl ServerConfig {
         if !(1..=64).contains(&self.workers) {
             return Err(invalid("workers", "must be in 1..=64"));
         }
+        if !(0.0..=10.0).contains(&self.host_check_s) {
+            return Err(invalid(
+                "host_check_s",
+                "must be in 0..=10 seconds per rate",
+            ));
+        }
         let l = &self.limits;
-        if l.max_runs_per_campaign == 0 {
+        // A spec never plans more than the rig's own bound, so a larger limit would promise
+        // what no campaign can get.
+        if !(1..=crate::rig::sweep::MAX_RUNS).contains(&l.max_runs_per_campaign) {
             return Err(invalid(
                 "limits.max_runs_per_campaign",
-                "must be at least 1",
+                format!("must be in 1..={}", crate::rig::sweep::MAX_RUNS),
             ));
         }
         if !(l.max_duration_s.is_finite() && l.max_duration_s > 0.0) {

@@ -341,3 +341,44 @@ fn bad_arguments_exit_2_naming_the_option() {
         "{text}"
     );
 }
+
+mod common;
+
+#[test]
+fn the_server_checks_its_host_at_start_and_health_shows_the_report() {
+    let dir = common::TempDir::new("health-host");
+    // The harness turns the check off; a later flag turns it on again.
+    let server = common::Server::start_with(&dir.0.join("wiprig.db"), &["--host-check-s", "0.1"]);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let host = loop {
+        let (status, v) = server.json("GET", "/api/health", None);
+        assert_eq!(status, 200, "{v}");
+        match v["host"]["status"].as_str() {
+            Some("done") => break v["host"].clone(),
+            Some("checking") => {}
+            other => panic!("host check {other:?}: {v}"),
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the check never ended: {v}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    let rates: Vec<u64> = host["rates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["rate_hz"].as_u64().unwrap())
+        .collect();
+    assert_eq!(rates, [1000, 2000, 5000, 10000], "{host}");
+    assert!(host["verdict"]["reason"].is_string(), "{host}");
+    assert!(host["facts"]["rights"]["sched_fifo"].is_boolean(), "{host}");
+    // No run started while the check had the rig: a campaign submitted now runs.
+    let (status, v) = server.json(
+        "POST",
+        "/api/campaigns",
+        Some(r#"{"spec": {"name": "after", "link": "in-process", "scenarios": [{"name": "s", "duration_s": 0.5}]}}"#),
+    );
+    assert_eq!(status, 202, "{v}");
+    common::wait_done(&server, v["id"].as_i64().unwrap());
+}

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{Server, temp_config, temp_db, wait_done};
+use common::{Server, temp_config, temp_db, wait_done, wait_running_run};
 use std::time::{Duration, Instant};
 
 /// A real-time campaign of one `duration_s` run on the in-process link (the loop, its clock and
@@ -21,22 +21,6 @@ fn create(server: &Server, body: &str) -> i64 {
     let (status, v) = server.json("POST", "/api/campaigns", Some(body));
     assert_eq!(status, 202, "{v}");
     v["id"].as_i64().unwrap()
-}
-
-/// The first run of campaign `id` once it is running.
-fn wait_running_run(server: &Server, id: i64) -> i64 {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        let (_, v) = server.json("GET", &format!("/api/campaigns/{id}"), None);
-        if let Some(run) = v["runs"]
-            .as_array()
-            .and_then(|r| r.iter().find(|r| r["status"] == "running"))
-        {
-            return run["id"].as_i64().unwrap();
-        }
-        assert!(Instant::now() < deadline, "no run started: {v}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// Samples stored so far for run `run`.

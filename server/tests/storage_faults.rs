@@ -6,38 +6,16 @@
 
 mod common;
 
-use common::{Server, TempDir};
-use std::io::{BufRead, BufReader, Write};
+use common::{Log, Server, TempDir, wait_running_run};
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// `wiprig serve` on `db`, keeping every line it logs.
-fn start_logged(db: &Path, args: &[&str]) -> (Server, Arc<Mutex<Vec<String>>>) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-        .args(["serve", "--bind", "127.0.0.1:0", "--db"])
-        .arg(db)
-        .args(args)
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn wiprig serve");
-    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-    let log = Arc::new(Mutex::new(Vec::new()));
-    let addr = loop {
-        let line = lines.next().expect("server output").unwrap();
-        log.lock().unwrap().push(line.clone());
-        if let Some(a) = line.split("http://").nth(1) {
-            break a.split_whitespace().next().unwrap().to_string();
-        }
-    };
-    let sink = log.clone();
-    std::thread::spawn(move || {
-        for line in lines.map_while(Result::ok) {
-            sink.lock().unwrap().push(line);
-        }
-    });
-    (Server { child, addr }, log)
+fn start_logged(db: &Path, args: &[&str]) -> (Server, Log) {
+    Server::start_logged(db, args, None)
 }
 
 /// Prints the server's log when the test fails (nextest shows a failed test's stderr).
@@ -105,21 +83,6 @@ fn wait_runs_ended(server: &Server, id: i64, timeout: Duration) -> serde_json::V
     }
 }
 
-fn wait_running(server: &Server, id: i64) -> i64 {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        let (_, v) = server.json("GET", &format!("/api/campaigns/{id}"), None);
-        if let Some(run) = v["runs"]
-            .as_array()
-            .and_then(|r| r.iter().find(|r| r["status"] == "running"))
-        {
-            return run["id"].as_i64().unwrap();
-        }
-        assert!(Instant::now() < deadline, "no run started: {v}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
 fn samples(server: &Server, run: i64) -> u64 {
     let (status, v) = server.json(
         "GET",
@@ -144,7 +107,7 @@ fn a_run_whose_end_meets_a_lock_held_by_another_process_is_stored_once_it_is_rel
     let (server, log) = start_logged(&db, &[]);
     let _dump = DumpOnPanic(log.clone());
     let id = create(&server, &realtime("locked", 2.0));
-    let run = wait_running(&server, id);
+    let run = wait_running_run(&server, id);
 
     // Another process's connection (this test's) takes the write lock during the run and
     // holds it past the run's end and the server's 5 s busy timeout.
@@ -347,7 +310,7 @@ fn a_full_disk_during_a_run_ends_it_as_an_error_naming_the_disk_once() {
     let _dump = DumpOnPanic(log.clone());
     // 12 s at 1 kHz: one full chunk goes in during the run, at ~8.2 s.
     let id = create(&server, &realtime("filled", 12.0));
-    let run = wait_running(&server, id);
+    let run = wait_running_run(&server, id);
     std::thread::sleep(Duration::from_secs(1));
     let filler = fs.fill();
     let v = wait_runs_ended(&server, id, Duration::from_secs(60));

@@ -23,7 +23,7 @@ pub(crate) use model::model_json;
 use crate::config::ServerConfig;
 use crate::runner::Runner;
 use crate::store::Store;
-use axum::extract::DefaultBodyLimit;
+use axum::extract::{DefaultBodyLimit, State};
 use axum::{Json, Router, routing::get};
 use serde_json::{Value, json};
 use std::sync::Arc;
@@ -103,8 +103,12 @@ pub fn router(state: AppState) -> Router {
 
 #[utoipa::path(get, path = "/api/health", tag = "server",
     responses((status = 200, description = "The server is up", body = openapi::Health)))]
-pub(crate) async fn health() -> Json<Value> {
-    Json(json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") }))
+pub(crate) async fn health(State(state): State<AppState>) -> Json<Value> {
+    Json(json!({
+        "status": "ok",
+        "version": env!("CARGO_PKG_VERSION"),
+        "host": state.runner.host_report(),
+    }))
 }
 
 /// Serves the API on `listener` until `shutdown` completes (passed in, mini-redis style, so

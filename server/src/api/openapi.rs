@@ -37,6 +37,12 @@ pub struct Health {
     /// `ok`
     pub status: String,
     pub version: String,
+    /// The host's real-time check at start (`wiprig check-host`'s bare timer): `status` is
+    /// `off`, `checking`, `failed` (with `error`) or `done`, with the report: `facts`
+    /// (scheduling rights, kernel, isolation, governor), per-rate `rates` figures, the
+    /// `budget` they were held to and the `verdict` (highest rate held).
+    #[schema(value_type = Object)]
+    pub host: serde_json::Value,
 }
 
 /// Declares the bearer scheme the mutating endpoints name.

@@ -8,6 +8,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 #[derive(Debug, Args)]
+// A flag given twice takes its last value, as a later flag overrides the config file (test
+// harnesses and wrapper scripts append their own).
+#[command(args_override_self = true)]
 pub struct ServeArgs {
     /// Configuration file (TOML: bind, db, token, workers, [limits], [[serial]] allowlist).
     #[arg(long, value_name = "FILE")]
@@ -21,6 +24,9 @@ pub struct ServeArgs {
     /// Lockstep runs at once [default: the number of cores].
     #[arg(long)]
     workers: Option<usize>,
+    /// Seconds per rate of the host's real-time check at start (0: skip it) [default: 0.25].
+    #[arg(long, value_name = "SECONDS")]
+    host_check_s: Option<f64>,
 }
 
 /// How long lockstep runs in progress may take to finish on shutdown before they are stopped
@@ -41,6 +47,9 @@ fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     }
     if let Some(w) = args.workers {
         config.workers = w;
+    }
+    if let Some(s) = args.host_check_s {
+        config.host_check_s = s;
     }
     config.check()?;
     Ok(config)
@@ -71,8 +80,10 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
                 "off"
             }
         );
+        let host_check_s = config.host_check_s;
         let state = crate::api::AppState::new(store.clone(), config);
         let runner = state.runner.clone();
+        runner.check_host(host_check_s);
         // The signal first stops the queue (so SSE streams and runs end), then HTTP drains.
         let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel::<()>();
         let queue = runner.clone();

@@ -50,6 +50,8 @@ struct Inner {
     live: LiveHub,
     shutdown: CancellationToken,
     tracker: TaskTracker,
+    /// The host's real-time check, as `/api/health` shows it.
+    host: Mutex<serde_json::Value>,
 }
 
 impl Runner {
@@ -65,6 +67,7 @@ impl Runner {
                 live: LiveHub::default(),
                 shutdown: CancellationToken::new(),
                 tracker: TaskTracker::new(),
+                host: Mutex::new(serde_json::json!({"status": "off"})),
             }),
         }
     }
@@ -84,6 +87,53 @@ impl Runner {
 
     pub fn is_shutting_down(&self) -> bool {
         self.inner.shutdown.is_cancelled()
+    }
+
+    /// The host's real-time check: `{"status": "off" | "checking" | "failed", ...}`, or, once
+    /// done, `"done"` with the report (`rig::host::HostReport`).
+    pub fn host_report(&self) -> serde_json::Value {
+        self.inner
+            .host
+            .lock()
+            .map(|h| h.clone())
+            .unwrap_or_default()
+    }
+
+    /// Checks what real-time runs can expect of this host (the bare timer of `wiprig
+    /// check-host`, `seconds_per_rate` at each rate; 0 skips it), in the background. It holds
+    /// every rig slot while it runs: a run beside it would disturb its figures, and it would
+    /// disturb the run's timing.
+    pub fn check_host(&self, seconds_per_rate: f64) {
+        if seconds_per_rate <= 0.0 {
+            return;
+        }
+        self.set_host(serde_json::json!({"status": "checking"}));
+        let runner = self.clone();
+        self.inner.tracker.spawn(async move {
+            let Ok(_rig) = runner.inner.slots.acquire_many(runner.inner.workers).await else {
+                return;
+            };
+            let check = tokio::task::spawn_blocking(move || {
+                crate::rig::host::check(seconds_per_rate, &crate::rig::host::CHECK_RATES_HZ)
+            });
+            let report = match check.await {
+                Ok(Ok(report)) => {
+                    let mut v = serde_json::to_value(&report).unwrap_or_default();
+                    v["status"] = "done".into();
+                    eprintln!("wiprig: host check: {}", report.verdict.reason);
+                    v
+                }
+                Ok(Err(e)) => serde_json::json!({"status": "failed", "error": e.to_string()}),
+                Err(e) => serde_json::json!({"status": "failed", "error": e.to_string()}),
+            };
+            runner.set_host(report);
+        });
+    }
+
+    fn set_host(&self, value: serde_json::Value) {
+        if let Ok(mut h) = self.inner.host.lock() {
+            *h = value;
+        }
     }
 
     /// Queues campaign `id`'s runs (already stored as `queued`, in order).

@@ -17,10 +17,20 @@ impl Server {
         Self::start_with(db, &[])
     }
 
-    /// `wiprig serve --bind 127.0.0.1:0 --db DB ARGS...`, once it says where it listens.
+    /// `wiprig serve --bind 127.0.0.1:0 --db DB ARGS...`, once it says where it listens. The
+    /// host's real-time check at start is off (`--host-check-s 0`): its bare timer would take
+    /// the real-time core from the tests that run real-time loops meanwhile; the tests of the
+    /// check turn it on again with a later `--host-check-s`.
     pub fn start_with(db: &std::path::Path, args: &[&str]) -> Server {
         let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-            .args(["serve", "--bind", "127.0.0.1:0", "--db"])
+            .args([
+                "serve",
+                "--bind",
+                "127.0.0.1:0",
+                "--host-check-s",
+                "0",
+                "--db",
+            ])
             .arg(db)
             .args(args)
             .stderr(Stdio::piped())
@@ -259,7 +269,14 @@ impl Server {
     ) -> (Server, Log) {
         let mut command = Command::new(env!("CARGO_BIN_EXE_wiprig"));
         command
-            .args(["serve", "--bind", "127.0.0.1:0", "--db"])
+            .args([
+                "serve",
+                "--bind",
+                "127.0.0.1:0",
+                "--host-check-s",
+                "0",
+                "--db",
+            ])
             .arg(db)
             .args(args)
             .stderr(Stdio::piped());
@@ -324,4 +341,20 @@ pub fn raise_own_nofile() -> (u64, u64) {
     #[allow(clippy::unnecessary_cast)]
     let pair = (limit.rlim_cur as u64, limit.rlim_max as u64);
     pair
+}
+
+/// The first run of campaign `id` once it is running.
+pub fn wait_running_run(server: &Server, id: i64) -> i64 {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let (_, v) = server.json("GET", &format!("/api/campaigns/{id}"), None);
+        if let Some(run) = v["runs"]
+            .as_array()
+            .and_then(|r| r.iter().find(|r| r["status"] == "running"))
+        {
+            return run["id"].as_i64().unwrap();
+        }
+        assert!(Instant::now() < deadline, "no run started: {v}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
