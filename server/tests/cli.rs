@@ -154,7 +154,14 @@ fn simulate_rejects_bad_options_with_exit_2() {
 fn serve_answers_health_over_real_http() {
     use std::io::{BufRead, BufReader, Read, Write};
     let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-        .args(["serve", "--bind", "127.0.0.1:0", "--host-check-s", "0", "--db"])
+        .args([
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--host-check-s",
+            "0",
+            "--db",
+        ])
         .arg(std::env::temp_dir().join(format!("wiprig-cli-serve-{}.db", std::process::id())))
         .stderr(std::process::Stdio::piped())
         .spawn()

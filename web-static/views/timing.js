@@ -252,6 +252,15 @@ function hostVerdictText(v) {
  * the bare timer's figures (every scalar field the entries have, rate first).
  */
 function hostCheckSection(check) {
+  const title = "The host's real-time check (at server start)";
+  const pending = {
+    off: "The server skipped it (host_check_s = 0). Run wiprig check-host on this machine.",
+    checking: "Running: no run starts until it is done. Reload in a moment.",
+    failed: `It could not run: ${check.error || "unknown error"}`,
+  };
+  if (check.status in pending) {
+    return section(title, h("p", { id: "host-check", class: "muted" }, pending[check.status]));
+  }
   const rates = Array.isArray(check.rates) ? check.rates.filter((r) => r && typeof r === "object") : [];
   const cols = [];
   for (const r of rates) {
@@ -264,7 +273,7 @@ function hostCheckSection(check) {
   cols.sort((x, y) => (x === "rate_hz" ? -1 : y === "rate_hz" ? 1 : isWords(x) - isWords(y)));
   const budget = check.budget && typeof check.budget === "object" ? check.budget : null;
   return section(
-    "The host's real-time check (at server start)",
+    title,
     h("div", { id: "host-check" },
       metaList([
         ["Verdict", h("strong", { id: "host-verdict" }, hostVerdictText(check.verdict))],
