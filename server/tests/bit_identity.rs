@@ -1,0 +1,98 @@
+//! Lockstep results are a contract: every preset's series and metrics, and a seeded Monte Carlo
+//! sweep's, on every link, against digests recorded from the rig as it was. A refactoring of
+//! the engine must leave every bit where it was; a deliberate change of the model or the
+//! firmware records new digests, saying why in its commit.
+
+use wiprig_server::rig::campaign::run_campaign;
+use wiprig_server::rig::link::LinkKind;
+use wiprig_server::rig::presets;
+use wiprig_server::rig::series::CHANNELS;
+use wiprig_server::rig::spec::CampaignSpec;
+
+/// FNV-1a, 64 bits.
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+
+    fn bytes(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 ^= u64::from(*b);
+            self.0 = self.0.wrapping_mul(0x100_0000_01b3);
+        }
+    }
+}
+
+/// One digest over every run of `spec`: each run's label, every sample of every channel (bit
+/// patterns), and its metrics and criteria as JSON.
+fn campaign_digest(spec: &CampaignSpec) -> u64 {
+    let mut h = Fnv::new();
+    for (plan, r) in run_campaign(spec, 2, |_, _, _| {}) {
+        let r = r.unwrap_or_else(|e| panic!("{}: {e}", plan.label));
+        h.bytes(plan.label.as_bytes());
+        for channel in CHANNELS {
+            for v in r.series.channel(channel).unwrap() {
+                h.bytes(&v.to_bits().to_le_bytes());
+            }
+        }
+        h.bytes(serde_json::to_string(&r.metrics).unwrap().as_bytes());
+        h.bytes(serde_json::to_string(&r.criteria).unwrap().as_bytes());
+    }
+    h.0
+}
+
+fn on(mut spec: CampaignSpec, link: LinkKind) -> CampaignSpec {
+    spec.link = link;
+    spec
+}
+
+/// A seeded Monte Carlo sweep of paper-b's push: scale and upper weight drawn.
+fn monte_carlo() -> CampaignSpec {
+    CampaignSpec::from_json(
+        r#"{"name": "mc", "seed": 11,
+            "scenarios": [{"name": "push", "duration_s": 4,
+              "disturbance": {"segments": [{"type": "half_sine", "start_s": 0.5, "duration_s": 1, "peak_n": 40}]}}],
+            "sweep": {"monte_carlo": {"runs": 6, "seed": 5,
+              "ranges": {"push_scale": [0.5, 1.2], "upper_weight_kg": [0, 3]}}}}"#,
+    )
+    .unwrap()
+}
+
+/// (what, digest) recorded before the engine's redesign. The links agree with each other bit
+/// for bit, as they must: the same DUT session behind every transport.
+const RECORDED: [(&str, u64); 9] = [
+    ("paper-a in-process", 0x24b4657c833dce42),
+    ("paper-a wire", 0x24b4657c833dce42),
+    ("paper-b in-process", 0x85ea3db9aa10b6ce),
+    ("paper-b wire", 0x85ea3db9aa10b6ce),
+    ("paper-b pty", 0x85ea3db9aa10b6ce),
+    ("firmware-compare pty", 0xf60afc1d2f954409),
+    ("monte-carlo in-process", 0x25299e123ed7f74c),
+    ("monte-carlo wire", 0x25299e123ed7f74c),
+    ("monte-carlo pty", 0x25299e123ed7f74c),
+];
+
+fn spec_of(what: &str) -> CampaignSpec {
+    let (name, link) = what.split_once(' ').unwrap();
+    let link: LinkKind = link.parse().unwrap();
+    let spec = match name {
+        "monte-carlo" => monte_carlo(),
+        preset => presets::preset(preset).unwrap(),
+    };
+    on(spec, link)
+}
+
+#[test]
+fn lockstep_results_on_every_link_are_bit_for_bit_the_recorded_ones() {
+    let got: Vec<(&str, u64)> = RECORDED
+        .iter()
+        .map(|(what, _)| (*what, campaign_digest(&spec_of(what))))
+        .collect();
+    let table: String = got
+        .iter()
+        .map(|(w, d)| format!("    (\"{w}\", {d:#018x}),\n"))
+        .collect();
+    assert_eq!(got, RECORDED, "digests now:\n{table}");
+}
