@@ -161,6 +161,12 @@ fn configured_limits_and_the_serial_allowlist_refuse_with_the_field_named() {
             r#"{"preset": "paper-b", "link": "serial:board@3000000"}"#.to_string(),
             "link",
         ),
+        // Allowlisted, but 9600 baud cannot carry 1 kHz: refused at submission, not as an
+        // error of every run.
+        (
+            r#"{"preset": "paper-b", "link": "serial:board@9600"}"#.to_string(),
+            "link",
+        ),
         (
             r#"{"preset": "paper-b", "link": "serial:/dev/wiprig-test-no-such-device/../ttyS0@9600"}"#
                 .to_string(),

@@ -37,29 +37,17 @@ pub fn open_link(kind: &LinkKind, firmware: &str) -> Result<Box<dyn Link>, RigEr
     })
 }
 
-/// Refuses a serial link whose baud rate cannot carry a sensor frame and an actuator frame per
-/// period (10 bits per octet, COBS and delimiter included), with the figures.
+/// Refuses a serial link whose baud rate cannot carry the campaign (see
+/// [`super::link::budget_refusal`]). Spec validation makes the same check, so a campaign the
+/// link cannot carry is refused at submission; this keeps a run from starting on one anyway.
 pub fn check_link_budget(spec: &CampaignSpec) -> Result<(), RigError> {
-    let LinkKind::Serial { baud, .. } = &spec.link else {
-        return Ok(());
-    };
-    let budget = wiprig_protocol::control_loop_budget(*baud, spec.timing.rate_hz);
-    if budget.fits() {
-        return Ok(());
+    match super::link::budget_refusal(&spec.link, spec.timing.rate_hz) {
+        None => Ok(()),
+        Some(reason) => Err(RigError::Spec(super::spec::SpecError {
+            field: "link".into(),
+            reason,
+        })),
     }
-    let need = budget.tightest();
-    Err(RigError::Spec(super::spec::SpecError {
-        field: "link".into(),
-        reason: format!(
-            "{} baud cannot carry {} Hz: {} octets per period need {} bit/s in the tightest direction, {:.0} % of the line (use >= {} baud or a lower rate)",
-            baud,
-            spec.timing.rate_hz,
-            need.bytes_per_cycle,
-            need.required_bps,
-            100.0 * need.utilisation(),
-            wiprig_protocol::min_baud(spec.timing.rate_hz, need.bytes_per_cycle),
-        ),
-    }))
 }
 
 /// Runs scenario `index` on a fresh link.

@@ -433,6 +433,9 @@ impl CampaignSpec {
                 format!("must be in 1..=20000, got {}", self.timing.rate_hz),
             ));
         }
+        if let Some(reason) = super::link::budget_refusal(&self.link, self.timing.rate_hz) {
+            return Err(bad("link", reason));
+        }
         // The longest wait one lost reply may cost; a DUT silent for longer than the lockstep
         // loop's silence limit ends the run anyway.
         if !(1..=10_000).contains(&self.timing.reply_timeout_ms) {

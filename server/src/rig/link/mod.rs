@@ -57,6 +57,27 @@ impl LinkKind {
     }
 }
 
+/// Why a serial link at its baud rate cannot carry a sensor frame and an actuator frame per
+/// period at `rate_hz` (10 bits per octet, COBS and delimiter included), with the figures;
+/// `None` when it can, or when the link carries no octets at a line rate.
+pub fn budget_refusal(link: &LinkKind, rate_hz: u32) -> Option<String> {
+    let LinkKind::Serial { baud, .. } = link else {
+        return None;
+    };
+    let budget = wiprig_protocol::control_loop_budget(*baud, rate_hz);
+    if budget.fits() {
+        return None;
+    }
+    let need = budget.tightest();
+    Some(format!(
+        "{baud} baud cannot carry {rate_hz} Hz: {} octets per period need {} bit/s in the tightest direction, {:.0} % of the line (use >= {} baud or a lower rate)",
+        need.bytes_per_cycle,
+        need.required_bps,
+        100.0 * need.utilisation(),
+        wiprig_protocol::min_baud(rate_hz, need.bytes_per_cycle),
+    ))
+}
+
 impl std::str::FromStr for LinkKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
