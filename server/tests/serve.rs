@@ -4,24 +4,8 @@
 
 mod common;
 
-use common::{Server, temp_config, temp_db, wait_done, wait_running_run};
+use common::{Server, create, realtime_spec, temp_config, temp_db, wait_done, wait_running_run};
 use std::time::{Duration, Instant};
-
-/// A real-time campaign of one `duration_s` run on the in-process link (the loop, its clock and
-/// the queue are what is under test here, not the link).
-fn realtime_spec(name: &str, duration_s: f64) -> String {
-    format!(
-        r#"{{"spec": {{"name": "{name}", "link": "in-process", "timing": {{"mode": "realtime"}},
-            "scenarios": [{{"name": "rt", "duration_s": {duration_s},
-              "disturbance": {{"segments": [{{"type": "half_sine", "start_s": 0.5, "duration_s": 0.5, "peak_n": 20.0}}]}}}}]}}}}"#
-    )
-}
-
-fn create(server: &Server, body: &str) -> i64 {
-    let (status, v) = server.json("POST", "/api/campaigns", Some(body));
-    assert_eq!(status, 202, "{v}");
-    v["id"].as_i64().unwrap()
-}
 
 /// Samples stored so far for run `run`.
 fn stored_samples(server: &Server, run: i64) -> u64 {

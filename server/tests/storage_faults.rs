@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{Log, Server, TempDir, wait_running_run};
+use common::{Log, Server, TempDir, create, realtime_spec, wait_running_run};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -40,14 +40,6 @@ fn logged(log: &Mutex<Vec<String>>, needle: &str) -> Vec<String> {
         .collect()
 }
 
-/// A campaign of one real-time run of `duration_s` on the in-process link.
-fn realtime(name: &str, duration_s: f64) -> String {
-    format!(
-        r#"{{"spec": {{"name": "{name}", "link": "in-process", "timing": {{"mode": "realtime"}},
-            "scenarios": [{{"name": "rt", "duration_s": {duration_s}}}]}}}}"#
-    )
-}
-
 /// A lockstep campaign of `runs` runs of `duration_s` (a Monte Carlo sweep of seeds).
 fn lockstep(name: &str, duration_s: f64, runs: u32) -> String {
     format!(
@@ -56,12 +48,6 @@ fn lockstep(name: &str, duration_s: f64, runs: u32) -> String {
             "scenarios": [{{"name": "ls", "duration_s": {duration_s},
               "disturbance": {{"segments": [{{"type": "half_sine", "start_s": 0.5, "duration_s": 0.5, "peak_n": 20.0}}]}}}}]}}}}"#
     )
-}
-
-fn create(server: &Server, body: &str) -> i64 {
-    let (status, v) = server.json("POST", "/api/campaigns", Some(body));
-    assert_eq!(status, 202, "{v}");
-    v["id"].as_i64().unwrap()
 }
 
 /// Campaign `id` once every run has ended (whatever the campaign's own status).
@@ -106,7 +92,7 @@ fn a_run_whose_end_meets_a_lock_held_by_another_process_is_stored_once_it_is_rel
     let db = dir.0.join("wiprig.db");
     let (server, log) = start_logged(&db, &[]);
     let _dump = DumpOnPanic(log.clone());
-    let id = create(&server, &realtime("locked", 2.0));
+    let id = create(&server, &realtime_spec("locked", 2.0));
     let run = wait_running_run(&server, id);
 
     // Another process's connection (this test's) takes the write lock during the run and
@@ -309,7 +295,7 @@ fn a_full_disk_during_a_run_ends_it_as_an_error_naming_the_disk_once() {
     let (mut server, log) = start_logged(&db, &[]);
     let _dump = DumpOnPanic(log.clone());
     // 12 s at 1 kHz: one full chunk goes in during the run, at ~8.2 s.
-    let id = create(&server, &realtime("filled", 12.0));
+    let id = create(&server, &realtime_spec("filled", 12.0));
     let run = wait_running_run(&server, id);
     std::thread::sleep(Duration::from_secs(1));
     let filler = fs.fill();

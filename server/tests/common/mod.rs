@@ -22,29 +22,7 @@ impl Server {
     /// the real-time core from the tests that run real-time loops meanwhile; the tests of the
     /// check turn it on again with a later `--host-check-s`.
     pub fn start_with(db: &std::path::Path, args: &[&str]) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-            .args([
-                "serve",
-                "--bind",
-                "127.0.0.1:0",
-                "--host-check-s",
-                "0",
-                "--db",
-            ])
-            .arg(db)
-            .args(args)
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn wiprig serve");
-        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-        let addr = loop {
-            let line = lines.next().expect("server output").unwrap();
-            if let Some(a) = line.split("http://").nth(1) {
-                break a.split_whitespace().next().unwrap().to_string();
-            }
-        };
-        std::thread::spawn(move || for _ in lines {});
-        Server { child, addr }
+        Self::start_logged(db, args, None).0
     }
 
     pub fn request(&self, method: &str, path: &str, body: Option<&str>) -> (u16, String) {
@@ -357,4 +335,20 @@ pub fn wait_running_run(server: &Server, id: i64) -> i64 {
         assert!(Instant::now() < deadline, "no run started: {v}");
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// A real-time campaign of one `duration_s` run on the in-process link (the loop, its clock and
+/// the queue are what is under test here, not the link).
+pub fn realtime_spec(name: &str, duration_s: f64) -> String {
+    format!(
+        r#"{{"spec": {{"name": "{name}", "link": "in-process", "timing": {{"mode": "realtime"}},
+            "scenarios": [{{"name": "rt", "duration_s": {duration_s},
+              "disturbance": {{"segments": [{{"type": "half_sine", "start_s": 0.5, "duration_s": 0.5, "peak_n": 20.0}}]}}}}]}}}}"#
+    )
+}
+
+pub fn create(server: &Server, body: &str) -> i64 {
+    let (status, v) = server.json("POST", "/api/campaigns", Some(body));
+    assert_eq!(status, 202, "{v}");
+    v["id"].as_i64().unwrap()
 }
