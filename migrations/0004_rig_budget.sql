@@ -1,4 +1,4 @@
--- Real-time runs are held to the rig's own timing budget (server/src/rig/budget.rs).
+-- Real-time runs are held to the rig's own timing budget (rig/src/budget.rs).
 --
 -- `invalid`: why the DUT was not judged (the rig broke its budget: "the rig's loop woke 99.8 ms
 -- late at t = 8.41 s (budget 20.4 ms)"); NULL for a run that was judged. `verdict` keeps what

@@ -9,7 +9,7 @@ word, 12-bit accelerometer words at 0.25 m above the axle, noise and bias off), 
 (complementary filter with the axle-acceleration compensation, encoder rate filter, gyro-bias
 calibration, reduced-order disturbance observer with the `moment` gain, HFMC with the soft dead
 zone, discrete LQR designed on the ZOH model), and the same lockstep order of operations as
-`server/src/rig/lockstep.rs`:
+`rig/src/lockstep.rs`:
 
     for k in 0 .. N-1:       t = k T
         raw   = sensors(kinematics at t)          (accelerations from the previous step's input)
@@ -60,7 +60,7 @@ ACC_LSB_PER_M_S2 = 100.0
 ACC_BITS = 12
 ACC_HEIGHT = 0.25             # m above the axle
 
-# --- scenario (server/src/rig/presets.rs, paper-b hfmc-on) ------------------------------------
+# --- scenario (rig/src/presets.rs, paper-b hfmc-on) ------------------------------------
 PUSH_PEAK = 50.0              # N, at d, positive toward -x
 PUSH_START = 1.0              # s
 PUSH_DURATION = 1.0           # s

@@ -92,7 +92,7 @@ export async function campaignsView(root, _params, ctx) {
         start(body, ev.submitter || specForm.querySelector("button[type=submit]"));
       },
     },
-    h("label", { for: "spec" }, "Campaign spec (JSON, see server/src/rig/spec.rs)"),
+    h("label", { for: "spec" }, "Campaign spec (JSON, see rig/src/spec.rs)"),
     specText,
     h(
       "div",

@@ -114,7 +114,7 @@ export async function timingView(root, [id], ctx) {
   if (buckets.length) {
     const realtime = mode === "realtime";
     const { labels, counts } = jitterBins(buckets, realtime ? period : 0);
-    // A period woken a whole period late is an overrun (server/src/rig/realtime.rs).
+    // A period woken a whole period late is an overrun (rig/src/realtime.rs).
     const threshold = realtime ? jitterPosition(period, labels.length) : null;
     const box = h("div", { class: "plots" });
     root.append(

@@ -328,17 +328,17 @@ pub fn verdict(rates: &[RateFigures], budget: &HostBudget) -> Verdict {
 }
 
 /// The bare timer's sorted lateness samples and the scheduling its thread got.
-pub(crate) struct TimerRun {
+pub struct TimerRun {
     /// How late each wake was after its deadline (us), sorted.
-    pub(crate) late_us: Vec<f64>,
-    pub(crate) setup: RealtimeSetup,
+    pub late_us: Vec<f64>,
+    pub setup: RealtimeSetup,
 }
 
 /// A loop that only waits for its deadlines: sleep until the spin window before (200 us, a
 /// quarter period at high rates), then spin, as the real-time loop does, on a thread with the
 /// same scheduling (SCHED_FIFO, memory locked, pinned to the last core, idle CPUs polling,
 /// where permitted).
-pub(crate) fn bare_timer(rate_hz: u32, duration: Duration) -> TimerRun {
+pub fn bare_timer(rate_hz: u32, duration: Duration) -> TimerRun {
     let cpu = loop_cpu();
     let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
     std::thread::spawn(move || {
@@ -354,7 +354,7 @@ pub(crate) fn bare_timer(rate_hz: u32, duration: Duration) -> TimerRun {
 
 /// Sleeps until `spin` before `deadline` in one sleep, then spins to it: how the bare timer and
 /// the bench's PTY echo meet their deadlines.
-pub(crate) fn sleep_then_spin(deadline: Instant, spin: Duration) {
+pub fn sleep_then_spin(deadline: Instant, spin: Duration) {
     let now = Instant::now();
     if now + spin < deadline {
         std::thread::sleep(deadline - spin - now);
@@ -381,7 +381,7 @@ fn bare_timer_loop(rate_hz: u32, duration: Duration) -> Vec<f64> {
 
 /// Time the hypervisor has taken from `cpu` since boot ("steal", /proc/stat), in ms; `None` off
 /// Linux or where the kernel does not account it. USER_HZ ticks: 10 ms resolution.
-pub(crate) fn steal_ms(cpu: usize) -> Option<f64> {
+pub fn steal_ms(cpu: usize) -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/stat").ok()?;
     let name = format!("cpu{cpu}");
     let line = stat

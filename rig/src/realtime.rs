@@ -35,7 +35,7 @@ const SPIN_WINDOW: Duration = Duration::from_micros(200);
 /// p99 and 50 ms max jitter the bench measured there (the bare timer showed the same). With a
 /// quarter-period window and the reply spin bounded to half a period, the loop is busy at most
 /// ~75 % of the time at any rate.
-pub(crate) fn spin_window(period: Duration) -> Duration {
+pub fn spin_window(period: Duration) -> Duration {
     SPIN_WINDOW.min(period / 4)
 }
 /// Send times kept for round-trip matching: replies older than this many frames are "late"
@@ -47,11 +47,11 @@ const DRAIN_SLICE: Duration = Duration::from_micros(50);
 const REPLY_SPIN: Duration = Duration::from_micros(150);
 
 /// The SCHED_FIFO priority of the real-time loop (a local DUT process gets one less).
-pub(crate) const RT_PRIORITY: libc::c_int = 50;
+pub const RT_PRIORITY: libc::c_int = 50;
 
 /// The core the loop is pinned to: the last one (on a 2-core machine the first one keeps the OS,
 /// the firmware and the HTTP side); `None` on a single core.
-pub(crate) fn loop_cpu() -> Option<usize> {
+pub fn loop_cpu() -> Option<usize> {
     std::thread::available_parallelism()
         .ok()
         .map(|n| n.get() - 1)
@@ -60,7 +60,7 @@ pub(crate) fn loop_cpu() -> Option<usize> {
 
 /// SCHED_FIFO at `priority` for `pid` (0: the calling thread), pinned to `cpu` when given, where
 /// permitted (how the rig treats a firmware process it started); whether SCHED_FIFO was granted.
-pub(crate) fn fifo_and_pin(pid: libc::pid_t, priority: libc::c_int, cpu: Option<usize>) -> bool {
+pub fn fifo_and_pin(pid: libc::pid_t, priority: libc::c_int, cpu: Option<usize>) -> bool {
     // SAFETY: plain syscalls with initialized arguments; cpu_set_t is plain data, zeroed then
     // filled by the libc macros.
     unsafe {
@@ -79,19 +79,15 @@ pub(crate) fn fifo_and_pin(pid: libc::pid_t, priority: libc::c_int, cpu: Option<
 
 /// What [`claim_realtime`] took: the record of it, and the PM QoS request that lasts until
 /// [`release_realtime`].
-pub(crate) struct RealtimeClaim {
-    pub(crate) setup: RealtimeSetup,
+pub struct RealtimeClaim {
+    pub setup: RealtimeSetup,
     _cpu_latency: Option<CpuLatencyRequest>,
 }
 
 /// Asks the OS for real-time treatment of the calling thread (and for idle CPUs that poll rather
 /// than halt, see [`CpuLatencyRequest`]); records what was granted, and the spin window the loop
 /// will use at `period`.
-pub(crate) fn claim_realtime(
-    cpu: Option<usize>,
-    idle_poll: bool,
-    period: Duration,
-) -> RealtimeClaim {
+pub fn claim_realtime(cpu: Option<usize>, idle_poll: bool, period: Duration) -> RealtimeClaim {
     // SAFETY: plain syscalls on the calling thread with initialized arguments.
     let sched_fifo = unsafe {
         let param = libc::sched_param {
@@ -132,7 +128,7 @@ pub(crate) fn claim_realtime(
 
 /// Gives up what [`claim_realtime`] took, so the thread that ran the loop is ordinary again (the
 /// PM QoS request ends as `claim` drops).
-pub(crate) fn release_realtime(claim: RealtimeClaim) {
+pub fn release_realtime(claim: RealtimeClaim) {
     let setup = &claim.setup;
     // SAFETY: plain syscalls on the calling thread.
     unsafe {

@@ -1,6 +1,6 @@
 //! Bit errors on a byte link, for the `link` fault.
 
-use crate::rig::faults::corrupt;
+use crate::faults::corrupt;
 use wiprig_plant_emulator::rng::{NoiseRng, stream};
 
 /// A line that flips bits with a probability per octet; its own random stream, fixed seed, so a

@@ -136,6 +136,6 @@ mod tests {
         let spec = super::preset("firmware-compare").unwrap();
         assert_eq!(spec.firmware_of(0), "rust");
         assert_eq!(spec.firmware_of(1), "c");
-        assert_eq!(spec.link, crate::rig::link::LinkKind::Pty);
+        assert_eq!(spec.link, crate::link::LinkKind::Pty);
     }
 }
