@@ -231,6 +231,22 @@ fn integrity_check(db: &Path) -> String {
     })
 }
 
+/// A write refused because the disk is full: 507 naming the disk. SQLite reports most writes
+/// on a full disk as full, but a few (growing the WAL index) only as an I/O error, which is a
+/// 503 naming storage: both are what a client can act on, never a 500 or a 404.
+fn assert_refused_for_storage(status: u16, v: &serde_json::Value) {
+    let code = v["error"]["code"].as_str().unwrap_or_default();
+    let message = v["error"]["message"].as_str().unwrap_or_default();
+    match status {
+        507 => assert!(code == "storage_full" && message.contains("disk"), "{v}"),
+        503 => assert!(
+            code == "storage_unavailable" && message.contains("storage"),
+            "{v}"
+        ),
+        other => panic!("{other}: {v}"),
+    }
+}
+
 #[test]
 fn a_full_disk_refuses_new_work_with_507_and_keeps_what_was_stored() {
     let Some(fs) = Tmpfs::mount("full", "16m") else {
@@ -257,18 +273,11 @@ fn a_full_disk_refuses_new_work_with_507_and_keeps_what_was_stored() {
         }
         assert!(accepted < 1000, "a full disk never refused a campaign");
     };
-    assert_eq!(refused.0, 507, "{}", refused.1);
-    assert_eq!(refused.1["error"]["code"], "storage_full", "{}", refused.1);
-    assert!(
-        refused.1["error"]["message"]
-            .as_str()
-            .unwrap()
-            .contains("disk")
-    );
+    assert_refused_for_storage(refused.0, &refused.1);
     let (status, v) = server.json("POST", "/api/campaigns", Some(r#"{"preset": "paper-b"}"#));
-    assert_eq!(status, 507, "{v}");
+    assert_refused_for_storage(status, &v);
     let (status, v) = server.json("POST", &format!("/api/campaigns/{first}/rerun"), None);
-    assert_eq!(status, 507, "{v}");
+    assert_refused_for_storage(status, &v);
     // Nothing half-created stayed behind, and what was stored reads as before.
     let (status, v) = server.json("GET", "/api/campaigns", None);
     assert_eq!(status, 200, "{v}");
@@ -350,7 +359,7 @@ fn database_files_made_immutable_under_a_running_server_end_it_with_an_error_not
     // The server cannot go on without writing the WAL index: a request or the shutdown's
     // checkpoint ends it, always with an error naming the database and status 2, never a
     // death by signal (it was SIGBUS).
-    let _ = server.json("GET", &format!("/api/campaigns/{id}"), None);
+    poke(&server.addr, &format!("/api/campaigns/{id}"));
     let exit = if server.child.try_wait().unwrap().is_none() {
         server.terminate()
     } else {
@@ -363,6 +372,20 @@ fn database_files_made_immutable_under_a_running_server_end_it_with_an_error_not
     let errors = logged(&log, "wiprig: error:");
     assert_eq!(errors.len(), 1, "{:?}", log.lock().unwrap());
     assert!(errors[0].contains("database"), "{errors:?}");
+}
+
+/// A GET whose answer may never come (the server may exit while it reads): sent, and whatever
+/// comes back is ignored.
+fn poke(addr: &str, path: &str) {
+    use std::io::Read;
+    if let Ok(mut s) = std::net::TcpStream::connect(addr) {
+        let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
+        let _ = write!(
+            s,
+            "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+        );
+        let _ = s.read_to_end(&mut Vec::new());
+    }
 }
 
 #[test]
