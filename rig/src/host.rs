@@ -13,7 +13,8 @@
 
 use super::budget::{DEFAULT_MAX_OVERRUN_RATE, MAX_TILT_MODE_GROWTH, default_max_stall_s};
 use super::exchange::RealtimeSetup;
-use super::realtime::{claim_realtime, loop_cpu, release_realtime, spin_window};
+use super::os::{claim_realtime, loop_cpu, release_realtime};
+use super::realtime::spin_window;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};

@@ -14,6 +14,7 @@ mod isolation;
 pub mod link;
 pub mod lockstep;
 pub mod metrics;
+pub mod os;
 pub mod presets;
 pub mod realtime;
 pub mod series;

@@ -2,7 +2,7 @@
 //! cannot be read stays `None` with the reason noted; nothing is inferred from a missing file.
 
 use super::{HostFacts, Rights, RightsHow};
-use crate::realtime::{RT_PRIORITY, loop_cpu};
+use crate::os::{RT_PRIORITY, loop_cpu};
 use std::collections::BTreeMap;
 
 /// `null_reasons` as they are gathered.

@@ -336,8 +336,8 @@ impl Link for PtyLink {
     /// one the pid names.
     fn raise_dut_priority(&mut self, cpu: Option<usize>) -> Option<bool> {
         let pid = libc::pid_t::try_from(self.child.id()).ok()?;
-        let priority = super::super::realtime::RT_PRIORITY - 1;
-        Some(super::super::realtime::fifo_and_pin(pid, priority, cpu))
+        let priority = super::super::os::RT_PRIORITY - 1;
+        Some(super::super::os::fifo_and_pin(pid, priority, cpu))
     }
 }
 

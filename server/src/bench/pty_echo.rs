@@ -71,7 +71,7 @@ fn open_pty() -> std::io::Result<(OwnedFd, OwnedFd)> {
 
 /// The slave side: echoes until `stop`, waking at least every millisecond to look at it.
 fn echo(slave: OwnedFd, stop: Arc<AtomicBool>) {
-    crate::rig::realtime::fifo_and_pin(0, crate::rig::realtime::RT_PRIORITY - 1, Some(0));
+    crate::rig::os::fifo_and_pin(0, crate::rig::os::RT_PRIORITY - 1, Some(0));
     let fd = slave.as_raw_fd();
     let mut buf = [0u8; 256];
     while !stop.load(Ordering::Relaxed) {
@@ -110,11 +110,11 @@ pub fn measure(rate_hz: u32, duration: Duration) -> std::io::Result<EchoTimes> {
         std::thread::spawn(move || echo(slave, stop))
     };
     let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
-    let cpu = crate::rig::realtime::loop_cpu();
+    let cpu = crate::rig::os::loop_cpu();
     let times = std::thread::spawn(move || {
-        let claim = crate::rig::realtime::claim_realtime(cpu, true, period);
+        let claim = crate::rig::os::claim_realtime(cpu, true, period);
         let times = ping(master.as_raw_fd(), period, duration);
-        crate::rig::realtime::release_realtime(claim);
+        crate::rig::os::release_realtime(claim);
         drop(master);
         times
     })

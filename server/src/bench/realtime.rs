@@ -13,7 +13,7 @@ pub(super) use crate::rig::host::sleep_then_spin;
 use crate::rig::host::{bare_timer, steal_ms};
 use crate::rig::link::LinkKind;
 use crate::rig::metrics::TimingMetrics;
-use crate::rig::realtime::loop_cpu;
+use crate::rig::os::loop_cpu;
 use crate::rig::spec::{CampaignSpec, TimingMode};
 use anyhow::Context;
 use std::time::Duration;
