@@ -4,19 +4,11 @@
 
 mod common;
 
-use common::{Server, create, realtime_spec, temp_config, temp_db, wait_done, wait_running_run};
+use common::{
+    Server, create, realtime_spec, stored_samples, temp_config, temp_db, wait_done,
+    wait_running_run,
+};
 use std::time::{Duration, Instant};
-
-/// Samples stored so far for run `run`.
-fn stored_samples(server: &Server, run: i64) -> u64 {
-    let (status, v) = server.json(
-        "GET",
-        &format!("/api/runs/{run}/series?channels=t&max_points=10"),
-        None,
-    );
-    assert_eq!(status, 200, "{v}");
-    v["samples"].as_u64().unwrap()
-}
 
 #[test]
 fn live_events_stream_a_running_run_and_end_with_its_status() {

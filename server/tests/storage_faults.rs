@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{Log, Server, TempDir, create, realtime_spec, wait_running_run};
+use common::{Log, Server, TempDir, create, realtime_spec, stored_samples, wait_running_run};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -67,16 +67,6 @@ fn wait_runs_ended(server: &Server, id: i64, timeout: Duration) -> serde_json::V
         assert!(Instant::now() < deadline, "runs did not end: {v}");
         std::thread::sleep(Duration::from_millis(50));
     }
-}
-
-fn samples(server: &Server, run: i64) -> u64 {
-    let (status, v) = server.json(
-        "GET",
-        &format!("/api/runs/{run}/series?channels=t&max_points=10"),
-        None,
-    );
-    assert_eq!(status, 200, "{v}");
-    v["samples"].as_u64().unwrap()
 }
 
 fn runtime() -> tokio::runtime::Runtime {
@@ -140,7 +130,7 @@ fn a_run_whose_end_meets_a_lock_held_by_another_process_is_stored_once_it_is_rel
     assert_eq!(v["runs"][0]["status"], "completed", "{v}");
     assert_eq!(v["campaign"]["status"], "completed", "{v}");
     // With all its data: 2 s at the default 1 kHz.
-    assert!(samples(&server, run) >= 1990);
+    assert!(stored_samples(&server, run) >= 1990);
     assert_eq!(
         logged(&log, &format!("run {run}: its end: stored after")).len(),
         1,
@@ -258,7 +248,7 @@ fn a_full_disk_refuses_new_work_with_507_and_keeps_what_was_stored() {
     let first = create(&server, &lockstep("before", 5.0, 1));
     let before = wait_runs_ended(&server, first, Duration::from_secs(60));
     let run = before["runs"][0]["id"].as_i64().unwrap();
-    let stored = samples(&server, run);
+    let stored = stored_samples(&server, run);
     assert!(stored >= 4990);
 
     let filler = fs.fill();
@@ -282,7 +272,7 @@ fn a_full_disk_refuses_new_work_with_507_and_keeps_what_was_stored() {
     let (status, v) = server.json("GET", "/api/campaigns", None);
     assert_eq!(status, 200, "{v}");
     assert_eq!(v["total"], 1 + accepted, "{v}");
-    assert_eq!(samples(&server, run), stored);
+    assert_eq!(stored_samples(&server, run), stored);
     let (status, _) = server.request("GET", &format!("/api/runs/{run}/series.csv"), None);
     assert_eq!(status, 200);
 

@@ -352,3 +352,14 @@ pub fn create(server: &Server, body: &str) -> i64 {
     assert_eq!(status, 202, "{v}");
     v["id"].as_i64().unwrap()
 }
+
+/// Samples stored so far for run `run`.
+pub fn stored_samples(server: &Server, run: i64) -> u64 {
+    let (status, v) = server.json(
+        "GET",
+        &format!("/api/runs/{run}/series?channels=t&max_points=10"),
+        None,
+    );
+    assert_eq!(status, 200, "{v}");
+    v["samples"].as_u64().unwrap()
+}
