@@ -2,6 +2,8 @@
 
 use std::process::{Command, Output};
 
+mod common;
+
 fn wiprig(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_wiprig"))
         .args(args)
@@ -152,51 +154,17 @@ fn simulate_rejects_bad_options_with_exit_2() {
 
 #[test]
 fn serve_answers_health_over_real_http() {
-    use std::io::{BufRead, BufReader, Read, Write};
-    let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-        .args([
-            "serve",
-            "--bind",
-            "127.0.0.1:0",
-            "--host-check-s",
-            "0",
-            "--db",
-        ])
-        .arg(std::env::temp_dir().join(format!("wiprig-cli-serve-{}.db", std::process::id())))
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stderr = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    stderr.read_line(&mut line).unwrap();
-    let addr = line
-        .split("http://")
-        .nth(1)
-        .and_then(|a| a.split_whitespace().next())
-        .unwrap()
-        .to_string();
-    let get = |path: &str| {
-        let mut s = std::net::TcpStream::connect(&addr).unwrap();
-        write!(
-            s,
-            "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
-        )
-        .unwrap();
-        let mut body = String::new();
-        s.read_to_string(&mut body).unwrap();
-        body
-    };
-    let health = get("/api/health");
-    let model = get("/api/model");
-    let _ = child.kill();
-    let _ = child.wait();
+    let dir = common::TempDir::new("cli-serve");
+    let server = common::Server::start(&dir.0.join("wiprig.db"));
+    let (status, health) = server.request("GET", "/api/health", None);
     assert!(
-        health.starts_with("HTTP/1.1 200") && health.contains("\"ok\""),
-        "{health}"
+        status == 200 && health.contains("\"ok\""),
+        "{status} {health}"
     );
+    let (status, model) = server.request("GET", "/api/model", None);
     assert!(
-        model.starts_with("HTTP/1.1 200") && model.contains("open_loop_poles"),
-        "{model}"
+        status == 200 && model.contains("open_loop_poles"),
+        "{status} {model}"
     );
 }
 
