@@ -52,6 +52,14 @@ const DECODE_SLOTS: usize = 2;
 const SERIES_CACHE_BYTES: usize = 64 << 20;
 
 impl AppState {
+    /// Waits for a decode slot (see [`AppState::decode_slots`]); held until dropped.
+    pub async fn decode_slot(&self) -> tokio::sync::SemaphorePermit<'_> {
+        self.decode_slots
+            .acquire()
+            .await
+            .expect("the decode semaphore is never closed")
+    }
+
     /// The state of a server with `config`; its queue runs `config.workers` lockstep runs at once.
     /// Its serial allowlist becomes the device table links open by name, so records and errors
     /// name a device as the request did (`serial:f2808@460800`), never by its path.

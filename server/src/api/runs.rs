@@ -245,11 +245,7 @@ async fn decimated(
         wanted.push("t");
     }
     // Decoding and decimating take every core: a few at a time, the rest wait their turn.
-    let _slot = state
-        .decode_slots
-        .acquire()
-        .await
-        .expect("the decode semaphore is never closed");
+    let _slot = state.decode_slot().await;
     let data = state
         .store
         .read_series_pieces(id, &wanted, from, to)
@@ -296,11 +292,7 @@ pub(super) async fn series_csv(
         .await?
         .ok_or_else(|| ApiError::not_found("run", id))?;
     let windows = {
-        let _slot = state
-            .decode_slots
-            .acquire()
-            .await
-            .expect("the decode semaphore is never closed");
+        let _slot = state.decode_slot().await;
         csv_windows(&state, id).await?
     };
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(1);
@@ -364,11 +356,7 @@ async fn csv_part(
     to: Option<f64>,
     first: bool,
 ) -> Result<Bytes, String> {
-    let _slot = state
-        .decode_slots
-        .acquire()
-        .await
-        .expect("the decode semaphore is never closed");
+    let _slot = state.decode_slot().await;
     let data = state
         .store
         .read_series(id, &CHANNELS, from, to)
