@@ -12,7 +12,7 @@
 // then in `window.wiprig.ready`); `ctx` (a ViewContext) holds its cleanups, polling and abort
 // signal, and goes away with the view.
 
-import { h, token } from "./util.js";
+import { h, token, loadMetrics } from "./util.js";
 import { hook } from "./views/common.js";
 import { campaignsView } from "./views/campaigns.js";
 import { campaignView } from "./views/campaign.js";
@@ -99,6 +99,9 @@ async function route() {
       if (a.dataset.nav === nav) a.setAttribute("aria-current", "page");
     }
     try {
+      // Units and headline columns come from the server's metrics table (fetched once).
+      await loadMetrics();
+      if (!ctx.alive) return;
       await view(root, m.slice(1), ctx);
       if (ctx.alive) hook.ready = raw;
     } catch (e) {

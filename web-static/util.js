@@ -90,23 +90,47 @@ export function elapsed(from, to) {
   return Number.isFinite(s) ? `${num(s, 3)} s` : "—";
 }
 
-/** The unit of a metric, from the DESIGN.md naming convention (its suffix). */
-export function unitOf(metric) {
-  const m = String(metric);
-  const table = [
-    [/_deg$/, "°"], [/_rad$/, "rad"], [/_nm$/, "N·m"], [/_n$/, "N"], [/_us$/, "µs"],
-    [/_s$/, "s"], [/_v$/, "V"], [/_rel$/, "(ratio)"], [/fraction$/, "(fraction)"],
-    [/^samples$|^overruns$|^frames_lost$|^crc_errors$|^late_replies$|_samples$/, "(count)"],
-    [/held$|^fell$/, "(0/1)"],
-  ];
-  for (const [re, u] of table) if (re.test(m)) return u;
-  return "";
+/**
+ * The server's metrics table (`GET /api/metrics`: name, group, unit, better, headline,
+ * headline_order, title, description), so no view keeps its own list of metric names or units.
+ * Fetched once per page; the router awaits `loadMetrics()` before a view, so views read it
+ * synchronously. A failed fetch leaves it empty (no units, no headline columns) and is retried by
+ * the next view rather than breaking this one.
+ */
+const metricTable = { list: [], byName: new Map(), loading: null };
+
+export function loadMetrics() {
+  if (!metricTable.loading) {
+    metricTable.loading = api("/api/metrics")
+      .then((list) => {
+        metricTable.list = list;
+        metricTable.byName = new Map(list.map((m) => [m.name, m]));
+      })
+      .catch((e) => {
+        metricTable.loading = null;
+        console.warn("metrics table:", e.message);
+      });
+  }
+  return metricTable.loading;
 }
 
-/** "value unit" for a metric. */
-export function withUnit(metric, v) {
+/** Every metric of the table, run metrics then timing metrics (see `loadMetrics`). */
+export const metricDefs = () => metricTable.list;
+
+/** The headline metrics (a run summary's columns), left to right. */
+export const headlineMetrics = () =>
+  metricTable.list.filter((m) => m.headline).sort((a, b) => a.headline_order - b.headline_order);
+
+/** The unit of a metric, from the metrics table; "" for a name it does not know. */
+export function unitOf(metric) {
+  const m = metricTable.byName.get(String(metric));
+  return m ? m.unit : "";
+}
+
+/** "value unit" for a metric, `digits` significant figures. */
+export function withUnit(metric, v, digits = 4) {
   const u = unitOf(metric);
-  const text = num(v);
+  const text = num(v, digits);
   if (!u || u.startsWith("(") || text === "—") return text;
   return u === "°" ? `${text}°` : `${text} ${u}`;
 }

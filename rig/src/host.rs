@@ -12,9 +12,9 @@
 //! [`HostFacts::null_reasons`]; nothing is inferred from a missing file.
 
 use super::budget::{DEFAULT_MAX_OVERRUN_RATE, MAX_TILT_MODE_GROWTH, default_max_stall_s};
-use super::exchange::RealtimeSetup;
 use super::os::{claim_realtime, loop_cpu, release_realtime};
 use super::realtime::spin_window;
+use super::result::RealtimeSetup;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};

@@ -5,8 +5,8 @@
 //! bench's PTY echo all take it from here, so they are treated alike.
 
 use super::cpu_latency::CpuLatencyRequest;
-use super::exchange::RealtimeSetup;
 use super::realtime::spin_window;
+use super::result::RealtimeSetup;
 use std::time::Duration;
 
 /// The SCHED_FIFO priority of the real-time loop (a local DUT process gets one less).

@@ -28,10 +28,11 @@ pub fn preset_json(name: &str) -> Option<&'static str> {
     }
 }
 
-/// The parsed preset.
+/// The parsed preset (validated where it runs: by the planner, like any spec).
 pub fn preset(name: &str) -> Option<CampaignSpec> {
-    // The presets are part of the build: a preset that does not parse is a bug caught by tests.
-    preset_json(name).map(|text| CampaignSpec::from_json(text).expect("built-in preset is valid"))
+    // The presets are part of the build: a preset that does not parse or plan is a bug caught
+    // by tests.
+    preset_json(name).map(|text| CampaignSpec::parse(text).expect("built-in preset parses"))
 }
 
 /// Six weights (the 20 deg bound holds up to about 6.8): each adds 4.905 N at d, about 3.04 deg
@@ -123,11 +124,15 @@ const FIRMWARE_COMPARE: &str = r#"{
 
 #[cfg(test)]
 mod tests {
+    use crate::plan::{Limits, Plan};
+
     #[test]
-    fn every_preset_parses_and_validates() {
+    fn every_preset_parses_and_plans() {
         for (name, _) in super::PRESETS {
             let spec = super::preset(name).unwrap();
             assert_eq!(spec.name, name);
+            let plan = Plan::build(spec, &Limits::default()).unwrap();
+            assert!(!plan.runs.is_empty());
         }
     }
 

@@ -9,19 +9,19 @@
 //! asks for SCHED_FIFO, locks its memory and pins itself to a core; the run records what it got.
 
 use super::budget::{BudgetWatch, TimingBudget, unstable_pole};
-use super::exchange::{
-    Bench, MAX_CALIBRATION_S, Outcome, RealtimeSetup, Recorder, RigError, RunEnd, RunResult, Tx,
-    record_fault,
-};
+use super::emulation::MAX_CALIBRATION_S;
+use super::host::HostFacts;
 use super::isolation::CoreIsolation;
 use super::link::Link;
 use super::metrics::TimingMetrics;
 use super::os::{claim_realtime, loop_cpu, release_realtime};
+use super::period::{ClockReport, RunLoop, Sent};
+use super::result::{RealtimeSetup, RigError, RunEnd, RunResult};
+use super::sink::RunSink;
 use super::spec::CampaignSpec;
-use super::tap::RunTap;
 use super::timing::LatencyHistogram;
 use std::time::{Duration, Instant};
-use wiprig_protocol::{ActuatorFrame, Command, Message, StatusFlags};
+use wiprig_protocol::{ActuatorFrame, Message, StatusFlags};
 
 /// How long before a deadline the loop stops sleeping and spins (at most; see [`spin_window`]).
 const SPIN_WINDOW: Duration = Duration::from_micros(200);
@@ -69,13 +69,13 @@ fn wait_until<E>(
     Ok(())
 }
 
-/// Runs scenario `index` in real time on a dedicated thread, showing its progress through `tap`
-/// and ending early when the tap asks.
+/// Runs scenario `index` in real time on a dedicated thread, emitting through `sink` and ending
+/// early when it asks.
 pub fn run(
     spec: &CampaignSpec,
     index: usize,
     link: &mut dyn Link,
-    tap: RunTap,
+    sink: &mut dyn RunSink,
 ) -> Result<RunResult, RigError> {
     // What the host offers a real-time loop, read before the loop claims any of it (reading
     // takes well under a millisecond), so that the run's timing can be read against it.
@@ -95,12 +95,9 @@ pub fn run(
                 let mut claim = claim_realtime(cpu, spec.timing.idle_poll, period);
                 claim.setup.dut_sched_fifo = dut_sched_fifo;
                 claim.setup.core_isolated = core_isolated;
-                let result = run_loop(spec, index, link, claim.setup, tap);
+                let result = run_loop(spec, index, link, claim.setup, host, sink);
                 release_realtime(claim);
-                result.map(|r| RunResult {
-                    host: Some(host),
-                    ..r
-                })
+                result
             })
             .map_err(|e| RigError::Link(super::link::LinkError::Io(e)))?
             .join()
@@ -174,56 +171,38 @@ fn run_loop(
     index: usize,
     link: &mut dyn Link,
     setup: RealtimeSetup,
-    tap: RunTap,
+    host: HostFacts,
+    sink: &mut dyn RunSink,
 ) -> Result<RunResult, RigError> {
-    let mut bench = Bench::new(spec, index)?;
-    let mut rec = Recorder::new(&bench, tap);
-    let mut tx = Tx { link, seq: 0 };
-    let firmware = bench.start_dut(spec, &mut tx)?;
-    let period = Duration::from_secs_f64(bench.dt);
+    let mut run = RunLoop::start(spec, index, link, sink)?;
+    let period = Duration::from_secs_f64(run.dt());
     let spin = spin_window(period);
     debug_assert_eq!(setup.spin_window_us, spin.as_micros() as u64);
-    let mut timing = TimingMetrics::default();
     let mut jitter = LatencyHistogram::new();
     let mut replies = Replies::new();
-    let mut faults = Vec::new();
-    let mut held = ActuatorFrame::default();
     let mut started = false;
     let mut overruns = 0u64;
     let budget = TimingBudget::resolve(
         spec.timing.max_stall_ms,
         spec.timing.max_overrun_rate,
         spec.timing.on_budget,
-        unstable_pole(&bench.params),
+        unstable_pole(&run.emulation.params),
     );
-    let mut watch = BudgetWatch::new(budget, bench.steps as u64);
+    let mut watch = BudgetWatch::new(budget, run.steps() as u64);
+    // Frames sent (or dropped on the way by a fault): what `frames_lost` counts against.
     let mut sent = 0u64;
     let mut end = RunEnd::Completed;
-    let mut k = 0usize;
     let epoch = Instant::now() + period;
     let give_up = epoch + Duration::from_secs_f64(MAX_CALIBRATION_S + 1.0);
     let mut tick: u32 = 0;
-    while k < bench.steps {
+    while run.k < run.steps() {
         let deadline = epoch + period * tick;
-        let t = k as f64 * bench.dt;
-        if rec.stop_requested() {
-            end = RunEnd::Interrupted {
-                at_s: t,
-                reason: "stopped by the server (shutting down)".into(),
-            };
+        let t = run.t();
+        if let Some(stopped) = run.stop_requested(t) {
+            end = stopped;
             break;
         }
-        let waited = wait_until(deadline, spin, || {
-            drain(
-                tx.link,
-                &mut replies,
-                &mut timing,
-                &mut faults,
-                t,
-                &mut held,
-            )
-        });
-        if let Err(e) = waited {
+        if let Err(e) = wait_until(deadline, spin, || drain(&mut run, &mut replies, t)) {
             end = RunEnd::LinkLost {
                 at_s: t,
                 message: e.to_string(),
@@ -251,17 +230,10 @@ fn run_loop(
             };
             break;
         }
-        tx.link
+        run.tx
+            .link
             .set_time_us(now.duration_since(epoch).as_micros() as u64);
-        let drained = drain(
-            tx.link,
-            &mut replies,
-            &mut timing,
-            &mut faults,
-            t,
-            &mut held,
-        );
-        if let Err(e) = drained {
+        if let Err(e) = drain(&mut run, &mut replies, t) {
             end = RunEnd::LinkLost {
                 at_s: t,
                 message: e.to_string(),
@@ -270,8 +242,8 @@ fn run_loop(
         }
         if !started {
             // The robot stays on the stand until the DUT runs and has calibrated.
-            started = held.status.contains(StatusFlags::RUNNING)
-                && !held.status.contains(StatusFlags::BIAS_CALIBRATING);
+            started = run.held.status.contains(StatusFlags::RUNNING)
+                && !run.held.status.contains(StatusFlags::BIAS_CALIBRATING);
             if !started && now > give_up {
                 return Err(RigError::NotStarted);
             }
@@ -279,58 +251,25 @@ fn run_loop(
         let t = if started {
             // The stall's periods first, with the command the DUT last gave (it had no chance
             // to give another), then this one's.
-            for _ in 0..(missed as usize).min(bench.steps - k - 1) {
-                bench.advance(k as f64 * bench.dt, &held, &mut rec)?;
-                k += 1;
+            for _ in 0..(missed as usize).min(run.steps() - run.k - 1) {
+                run.advance()?;
             }
-            let t = k as f64 * bench.dt;
-            bench.advance(t, &held, &mut rec)?;
-            k += 1;
+            let t = run.t();
+            run.advance()?;
             t
         } else {
             t
         };
-        if bench.faults.power_lost(t) {
+        let rig_time_us = now.duration_since(epoch).as_micros() as u64;
+        let seq = match run.send_sensor_frame(t, rig_time_us) {
             // No frames while the DUT is without power.
-            continue;
-        }
-        let frame = bench.sensor_frame(t, now.duration_since(epoch).as_micros() as u64);
-        if bench.link_faults(t, tx.link) {
+            Ok(Sent::PowerOff) => continue,
             // Dropped on the way: it will count as lost.
-            tx.seq = tx.seq.wrapping_add(1);
-            sent += 1;
-            continue;
-        }
-        match tx.send(Message::SensorFrame(frame)) {
-            Ok(seq) => {
-                replies.sent(seq, Instant::now());
+            Ok(Sent::Dropped) => {
                 sent += 1;
-                // A healthy DUT answers within tens of microseconds: poll for it without
-                // sleeping for a short while, so its arrival is timed to the microsecond (the
-                // sleep slices below would round it up to ~50-100 us) and the command is held
-                // as early as possible. Bounded to half the period (see `spin_window`).
-                let until = (Instant::now() + REPLY_SPIN).min(deadline + period / 2);
-                while replies.answered_seq != Some(seq) && Instant::now() < until {
-                    if let Err(e) = drain(
-                        tx.link,
-                        &mut replies,
-                        &mut timing,
-                        &mut faults,
-                        t,
-                        &mut held,
-                    ) {
-                        end = RunEnd::LinkLost {
-                            at_s: t,
-                            message: e.to_string(),
-                        };
-                        break;
-                    }
-                    std::hint::spin_loop();
-                }
-                if matches!(end, RunEnd::LinkLost { .. }) {
-                    break;
-                }
+                continue;
             }
+            Ok(Sent::Frame(seq)) => seq,
             Err(e) => {
                 end = RunEnd::LinkLost {
                     at_s: t,
@@ -338,66 +277,68 @@ fn run_loop(
                 };
                 break;
             }
+        };
+        replies.sent(seq, Instant::now());
+        sent += 1;
+        // A healthy DUT answers within tens of microseconds: poll for it without sleeping for
+        // a short while, so its arrival is timed to the microsecond (the sleep slices below
+        // would round it up to ~50-100 us) and the command is held as early as possible.
+        // Bounded to half the period (see `spin_window`).
+        let until = (Instant::now() + REPLY_SPIN).min(deadline + period / 2);
+        while replies.answered_seq != Some(seq) && Instant::now() < until {
+            if let Err(e) = drain(&mut run, &mut replies, t) {
+                end = RunEnd::LinkLost {
+                    at_s: t,
+                    message: e.to_string(),
+                };
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        if matches!(end, RunEnd::LinkLost { .. }) {
+            break;
         }
     }
     if !matches!(end, RunEnd::LinkLost { .. }) {
         // Collect the replies still in flight before counting losses.
         let until = Instant::now()
             + Duration::from_millis(u64::from(spec.timing.reply_timeout_ms).min(200));
+        let t = run.steps() as f64 * run.dt();
         while Instant::now() < until {
-            let t = bench.steps as f64 * bench.dt;
-            if drain(
-                tx.link,
-                &mut replies,
-                &mut timing,
-                &mut faults,
-                t,
-                &mut held,
-            )
-            .is_err()
-            {
+            if drain(&mut run, &mut replies, t).is_err() {
                 break;
             }
             std::thread::sleep(Duration::from_micros(500));
         }
-        let _ = tx.send(Message::Command(Command::stop()));
     }
-    timing.frames_lost = sent.saturating_sub(replies.answered);
-    timing.crc_errors = tx.link.decoder_stats().crc_errors;
-    timing.set_jitter(&jitter, overruns);
+    run.timing.frames_lost = sent.saturating_sub(replies.answered);
+    run.timing.set_jitter(&jitter, overruns);
     debug_assert!(overruns >= watch.overruns());
-    timing.set_rtt(&replies.rtt);
-    Ok(rec.finish(
-        spec,
-        &bench,
-        Outcome {
-            end,
-            timing,
-            firmware,
-            faults,
-            realtime: Some(setup),
-            budget: Some(watch.report()),
-        },
-    ))
+    run.timing.set_rtt(&replies.rtt);
+    let clock = ClockReport {
+        realtime: Some(setup),
+        budget: Some(watch.report()),
+        host: Some(host),
+    };
+    Ok(run.finish(end, clock))
 }
 
-/// Takes every reply that has arrived, without waiting.
+/// Takes every reply that has arrived, without waiting: the newest is held, the DUT's fault
+/// reports are booked at run time `t`.
 fn drain(
-    link: &mut dyn Link,
+    run: &mut RunLoop<'_, '_, '_>,
     replies: &mut Replies,
-    timing: &mut TimingMetrics,
-    faults: &mut Vec<(f64, String)>,
     t: f64,
-    held: &mut ActuatorFrame,
 ) -> Result<(), super::link::LinkError> {
-    while let Some(frame) = link.recv(Duration::ZERO)? {
+    while let Some(frame) = run.tx.link.recv(Duration::ZERO)? {
         match frame.message {
             Message::ActuatorFrame(a) => {
-                if let Some(newer) = replies.received(frame.seq, a, Instant::now(), timing) {
-                    *held = newer;
+                let now = Instant::now();
+                if let Some(newer) = replies.received(frame.seq, a, now, &mut run.timing) {
+                    run.held = newer;
                 }
             }
-            Message::Fault(fault) => record_fault(faults, t, &fault),
+            Message::Fault(fault) => run.dut_reported(t, &fault),
             _ => {}
         }
     }

@@ -66,6 +66,16 @@ impl Series {
         &self.columns
     }
 
+    /// Appends equal-length columns, one per channel in [`CHANNELS`] order (a chunk's).
+    pub fn extend_columns(&mut self, columns: &[Vec<f64>]) {
+        if self.columns.is_empty() {
+            *self = Self::with_capacity(0);
+        }
+        for (col, more) in self.columns.iter_mut().zip(columns) {
+            col.extend_from_slice(more);
+        }
+    }
+
     /// A copy of samples `[first, first + n)` of every channel (clipped to what exists).
     pub fn copy_range(&self, first: usize, n: usize) -> Vec<Vec<f64>> {
         self.columns

@@ -6,7 +6,7 @@
 use super::budget::OnBudget;
 use super::criteria::Criterion;
 use super::faults::{FaultSpec, MAX_FAULTS};
-use super::link::LinkKind;
+use super::link::{FirmwareChoice, LinkKind};
 use super::sweep::SweepSpec;
 use serde::{Deserialize, Serialize};
 use wiprig_firmware::controller::ObserverChoice;
@@ -14,19 +14,10 @@ use wiprig_plant_emulator::disturbance::MAX_DESCRIPTION_BYTES;
 use wiprig_plant_emulator::{Params, PlantConfig, ScriptSpec, SensorConfig};
 use wiprig_protocol::{Configure, DeadZone, ObserverKind};
 
-/// A spec error, naming the field.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: {reason}")]
-pub struct SpecError {
-    pub field: String,
-    pub reason: String,
-}
+pub use super::error::SpecError;
 
 fn bad(field: impl Into<String>, reason: impl Into<String>) -> SpecError {
-    SpecError {
-        field: field.into(),
-        reason: reason.into(),
-    }
+    SpecError::new(field, reason)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -294,7 +285,7 @@ fn default_link() -> LinkKind {
 }
 
 /// Longest scenario accepted (s): an hour at 1 kHz is 3.6 M samples per channel.
-const MAX_DURATION_S: f64 = 3600.0;
+pub const MAX_DURATION_S: f64 = 3600.0;
 
 /// Longest campaign or scenario name (bytes, UTF-8). A name is copied into every run's label,
 /// record and spec, so a sweep multiplies it; 200 bytes is a descriptive name with room.
@@ -366,8 +357,17 @@ fn check_step_stats(
 }
 
 impl CampaignSpec {
-    /// Parses and validates a campaign file.
+    /// Parses and validates a campaign file (a tool's shortcut: what runs goes through
+    /// `plan::Plan::build`, which validates [`parse`](Self::parse)'s result once).
     pub fn from_json(text: &str) -> Result<Self, SpecError> {
+        let spec = Self::parse(text)?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Parses a campaign file without validating its values: every shape error names its
+    /// field.
+    pub fn parse(text: &str) -> Result<Self, SpecError> {
         // serde alone reports a line and column; the path (`scenarios[0].duration_s`) is what
         // a person fixing the file needs.
         let de = &mut serde_json::Deserializer::from_str(text);
@@ -380,7 +380,6 @@ impl CampaignSpec {
             };
             bad(field, e.into_inner().to_string())
         })?;
-        spec.validate()?;
         Ok(spec)
     }
 
@@ -405,12 +404,12 @@ impl CampaignSpec {
                 ),
             ));
         }
-        match &self.link {
-            LinkKind::Serial { .. } => Err(bad(
+        match self.link.capabilities().firmware {
+            FirmwareChoice::Board => Err(bad(
                 field,
                 "on a serial link the board runs its own firmware: leave `firmware` out",
             )),
-            LinkKind::InProcess | LinkKind::Wire if name != "rust" => Err(bad(
+            FirmwareChoice::BuiltIn if name != "rust" => Err(bad(
                 field,
                 format!("the `{name}` firmware runs as a process: use the pty link"),
             )),
@@ -475,8 +474,6 @@ impl CampaignSpec {
         if self.scenarios.is_empty() {
             return Err(bad("scenarios", "at least one scenario is needed"));
         }
-        // From the sizes alone, before any scenario is looked at or any run expanded.
-        super::sweep::run_count(self)?;
         for (i, s) in self.scenarios.iter().enumerate() {
             let path = format!("scenarios[{i}]");
             if s.name.trim().is_empty() {
@@ -529,7 +526,7 @@ impl CampaignSpec {
                 .map_err(|e| bad(format!("{path}.criteria"), e.to_string()))?;
             check_step_stats(&path, s, &script)?;
         }
-        super::sweep::check_planned_size(self)
+        Ok(())
     }
 }
 

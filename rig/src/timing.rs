@@ -156,31 +156,13 @@ pub struct TimingMetrics {
 }
 
 impl TimingMetrics {
-    pub const NAMES: &'static [&'static str] = &[
-        "period_jitter_p50_us",
-        "period_jitter_p99_us",
-        "period_jitter_max_us",
-        "overruns",
-        "rtt_p50_us",
-        "rtt_p99_us",
-        "frames_lost",
-        "crc_errors",
-        "late_replies",
-    ];
+    /// Every scalar [`get`](Self::get) answers, in [`METRICS`](crate::metrics::METRICS) order
+    /// (built from it at compile time).
+    pub const NAMES: &'static [&'static str] = &crate::metrics::table::TIMING_NAMES;
 
+    /// A timing metric by name; `None` for an unknown name or a figure that was not measured.
     pub fn get(&self, name: &str) -> Option<f64> {
-        match name {
-            "period_jitter_p50_us" => self.period_jitter_p50_us,
-            "period_jitter_p99_us" => self.period_jitter_p99_us,
-            "period_jitter_max_us" => self.period_jitter_max_us,
-            "overruns" => self.overruns.map(|n| n as f64),
-            "rtt_p50_us" => self.rtt_p50_us,
-            "rtt_p99_us" => self.rtt_p99_us,
-            "frames_lost" => Some(self.frames_lost as f64),
-            "crc_errors" => Some(self.crc_errors as f64),
-            "late_replies" => Some(self.late_replies as f64),
-            _ => None,
-        }
+        crate::metrics::table::find(name)?.timing_value(self)
     }
 
     /// Fills the jitter figures from a real-time loop's histogram of |period - nominal| (us)

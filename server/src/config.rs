@@ -88,6 +88,16 @@ pub struct Limits {
 }
 
 impl Limits {
+    /// What the planner holds a campaign to on this server.
+    pub fn plan_limits(&self) -> crate::rig::plan::Limits {
+        crate::rig::plan::Limits {
+            max_runs: self.max_runs_per_campaign,
+            max_duration_s: self.max_duration_s,
+            max_rate_hz: self.max_rate_hz,
+            owner: "this server's",
+        }
+    }
+
     /// The live streams served at once: `max_live_streams`, but never more than half the
     /// connections, which must leave room for everything else.
     pub fn live_streams(&self) -> usize {
@@ -155,6 +165,13 @@ impl Default for ServerConfig {
 }
 
 impl ServerConfig {
+    /// The serial devices a run may open: the allowlist, by name.
+    pub fn serial_devices(&self) -> crate::rig::link::SerialDevices {
+        crate::rig::link::SerialDevices::allowlist(
+            self.serial.iter().map(|d| (d.name.clone(), d.path.clone())),
+        )
+    }
+
     /// Reads and checks a TOML file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
@@ -205,10 +222,10 @@ impl ServerConfig {
         let l = &self.limits;
         // A spec never plans more than the rig's own bound, so a larger limit would promise
         // what no campaign can get.
-        if !(1..=crate::rig::sweep::MAX_RUNS).contains(&l.max_runs_per_campaign) {
+        if !(1..=crate::rig::plan::MAX_RUNS).contains(&l.max_runs_per_campaign) {
             return Err(invalid(
                 "limits.max_runs_per_campaign",
-                format!("must be in 1..={}", crate::rig::sweep::MAX_RUNS),
+                format!("must be in 1..={}", crate::rig::plan::MAX_RUNS),
             ));
         }
         if !(l.max_duration_s.is_finite() && l.max_duration_s > 0.0) {

@@ -3,10 +3,13 @@
 //! the engine must leave every bit where it was; a deliberate change of the model or the
 //! firmware records new digests, saying why in its commit.
 
-use wiprig_server::rig::campaign::run_campaign;
+use wiprig_server::rig::campaign::run_all;
 use wiprig_server::rig::link::LinkKind;
+use wiprig_server::rig::link::SerialDevices;
+use wiprig_server::rig::plan::{Limits, Plan};
 use wiprig_server::rig::presets;
 use wiprig_server::rig::series::CHANNELS;
+use wiprig_server::rig::sink::SeriesCollector;
 use wiprig_server::rig::spec::CampaignSpec;
 
 /// FNV-1a, 64 bits.
@@ -29,11 +32,21 @@ impl Fnv {
 /// patterns), and its metrics and criteria as JSON.
 fn campaign_digest(spec: &CampaignSpec) -> u64 {
     let mut h = Fnv::new();
-    for (plan, r) in run_campaign(spec, 2, |_, _, _| {}) {
-        let r = r.unwrap_or_else(|e| panic!("{}: {e}", plan.label));
-        h.bytes(plan.label.as_bytes());
+    let plan = Plan::build(spec.clone(), &Limits::default()).unwrap();
+    let finished = run_all(
+        &plan,
+        2,
+        &SerialDevices::Paths,
+        |_| SeriesCollector::default(),
+        |_, _, _, _| {},
+    );
+    for f in finished {
+        let run = &plan.runs[f.run];
+        let r = f.result.unwrap_or_else(|e| panic!("{}: {e}", run.label));
+        let series = f.sink.series();
+        h.bytes(run.label.as_bytes());
         for channel in CHANNELS {
-            for v in r.series.channel(channel).unwrap() {
+            for v in series.channel(channel).unwrap() {
                 h.bytes(&v.to_bits().to_le_bytes());
             }
         }

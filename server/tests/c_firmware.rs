@@ -14,7 +14,7 @@
 mod common;
 
 use common::{Server, temp_db, wait_done};
-use wiprig_server::rig::campaign::run_scenario;
+use wiprig_server::rig::campaign::{CollectedRun, run_scenario};
 use wiprig_server::rig::lockstep::RunResult;
 use wiprig_server::rig::presets;
 
@@ -43,8 +43,8 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 fn the_c_firmware_passes_paper_b_like_the_rust_one_within_quantization() {
     build_c_firmware();
     let spec = presets::preset("firmware-compare").unwrap();
-    let rust: RunResult = run_scenario(&spec, 0).unwrap();
-    let c: RunResult = run_scenario(&spec, 1).unwrap();
+    let rust = run_scenario(&spec, 0).unwrap();
+    let c = run_scenario(&spec, 1).unwrap();
     assert_eq!(rust.firmware.name, "wiprig-rs");
     assert_eq!(c.firmware.name, "wiprig-fw-c");
     assert!(
@@ -82,7 +82,7 @@ fn the_c_firmware_passes_paper_b_like_the_rust_one_within_quantization() {
     assert!((mr.fd_error_mean_n - mc.fd_error_mean_n).abs() < 0.005);
 
     // Sample by sample, same sensor noise stream (same seed): the estimates track each other.
-    let ch = |r: &RunResult, n: &str| r.series.channel(n).unwrap().to_vec();
+    let ch = |r: &CollectedRun, n: &str| r.series.channel(n).unwrap().to_vec();
     assert_eq!(rust.series.len(), c.series.len());
     let fd = max_abs_diff(&ch(&rust, "fd_hat"), &ch(&c, "fd_hat"));
     let theta_hat = max_abs_diff(&ch(&rust, "theta_hat"), &ch(&c, "theta_hat"));

@@ -1,9 +1,9 @@
 //! Fault injection: each fault has the effect it claims, is reproducible, and is refused where
 //! the link cannot apply it.
 
-use wiprig_server::rig::campaign::run_scenario;
+use wiprig_server::rig::campaign::{CollectedRun, run_scenario};
 use wiprig_server::rig::link::LinkKind;
-use wiprig_server::rig::lockstep::{RunEnd, RunResult};
+use wiprig_server::rig::lockstep::RunEnd;
 use wiprig_server::rig::spec::CampaignSpec;
 
 fn campaign(link: &str, faults: &str, disturbance: &str) -> CampaignSpec {
@@ -16,11 +16,11 @@ fn campaign(link: &str, faults: &str, disturbance: &str) -> CampaignSpec {
     CampaignSpec::from_json(&text).unwrap()
 }
 
-fn run(link: &str, faults: &str) -> RunResult {
+fn run(link: &str, faults: &str) -> CollectedRun {
     run_scenario(&campaign(link, faults, "[]"), 0).unwrap()
 }
 
-fn mean(r: &RunResult, channel: &str, from: f64, to: f64) -> f64 {
+fn mean(r: &CollectedRun, channel: &str, from: f64, to: f64) -> f64 {
     let t = r.series.channel("t").unwrap();
     let x = r.series.channel(channel).unwrap();
     let v: Vec<f64> = t

@@ -1,38 +1,16 @@
 //! The OpenAPI document: served, well-formed (every `$ref` resolves, every path parameter is
-//! declared, every operation has responses), and covering every route the routers declare (read
-//! from the source, so a new route without documentation fails here).
+//! declared, every operation has responses), and the routes' own: every documented operation is
+//! served (and behind the API's layers), and no route reaches the API except through the list
+//! that documents it (`api::api_routes`).
 
 mod common;
 
-use common::{Server, temp_db};
+use common::{Server, temp_config, temp_db};
 use serde_json::Value;
 use std::collections::BTreeSet;
 
 fn document() -> Value {
     serde_json::to_value(wiprig_server::api::openapi::document()).unwrap()
-}
-
-/// `(METHOD, /api/path)` of every `.route(...)` in the API's routers.
-fn declared_routes() -> BTreeSet<(String, String)> {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/src/api");
-    let mut out = BTreeSet::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        let src = std::fs::read_to_string(&path).unwrap();
-        for (i, _) in src.match_indices(".route(\"") {
-            let rest = &src[i + 8..];
-            let end = rest.find('"').unwrap();
-            let route = &rest[..end];
-            // The handler expression up to the closing parenthesis of `.route(`.
-            let call = &rest[end..rest.find("))").map_or(rest.len(), |k| k + 2)];
-            for method in ["get", "post", "put", "patch", "delete"] {
-                if call.contains(&format!("{method}(")) {
-                    out.insert((method.to_uppercase(), format!("/api{route}")));
-                }
-            }
-        }
-    }
-    out
 }
 
 fn documented_operations(doc: &Value) -> BTreeSet<(String, String)> {
@@ -45,15 +23,54 @@ fn documented_operations(doc: &Value) -> BTreeSet<(String, String)> {
     out
 }
 
+/// A route added the plain axum way (`.route(...)`) would be served undocumented: the API's
+/// modules add routes only through `routes!` in `api_routes`.
 #[test]
-fn every_route_is_documented_and_nothing_else() {
+fn no_api_route_bypasses_the_documented_list() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/src/api");
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let src = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            !src.contains(".route(\"") && !src.contains(".nest("),
+            "{}: routes go through `routes!` in api_routes",
+            path.display()
+        );
+    }
+}
+
+/// Every documented operation is served: with a token configured, a mutating request reaches
+/// the token check (401), which runs only for a matched route; a read answers anything but the
+/// router's bodiless 404 or a 405.
+#[test]
+fn every_documented_operation_is_served() {
     let doc = document();
-    let routes = declared_routes();
-    assert!(routes.len() >= 13, "{routes:?}");
-    let mut documented = documented_operations(&doc);
-    // Served by Swagger UI's router, documented by hand.
-    assert!(documented.remove(&("GET".into(), "/api/openapi.json".into())));
-    assert_eq!(routes, documented);
+    let operations = documented_operations(&doc);
+    assert!(operations.len() >= 15, "{operations:?}");
+    for op in [("GET", "/api/metrics"), ("POST", "/api/campaigns")] {
+        assert!(operations.contains(&(op.0.into(), op.1.into())), "{op:?}");
+    }
+    let cfg = temp_config("openapi-token", "token = \"s3cret-token\"\n");
+    let server = Server::start_with(
+        &temp_db("openapi-served"),
+        &["--config", cfg.to_str().unwrap()],
+    );
+    for (method, path) in &operations {
+        let url = path.replace("{id}", "999999");
+        let (status, body) = server.request(method, &url, None);
+        let at = format!("{method} {path}: {status} {body}");
+        if method == "GET" {
+            assert!(status != 405 && !(status == 404 && body.is_empty()), "{at}");
+        } else {
+            assert_eq!(status, 401, "{at}");
+        }
+    }
+    let (status, body) = server.request("GET", "/api/no-such-route", None);
+    assert_eq!(
+        (status, body.as_str()),
+        (404, ""),
+        "the probe tells an unrouted path"
+    );
 }
 
 /// Every `$ref` in `v` names something under `components`.

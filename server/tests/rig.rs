@@ -1,10 +1,12 @@
 //! The rig engine end to end: presets reproduce the paper, lockstep is deterministic, the links
 //! agree, and a DUT that dies mid-run ends the run `link_lost` with its data.
 
-use wiprig_server::rig::campaign::{open_link, run_scenario};
+use wiprig_server::rig::campaign::{CollectedRun, open_link, run_scenario};
+use wiprig_server::rig::link::SerialDevices;
 use wiprig_server::rig::link::{FirmwareCommand, LinkKind, PtyLink};
-use wiprig_server::rig::lockstep::{self, RunEnd, RunResult};
+use wiprig_server::rig::lockstep::{self, RunEnd};
 use wiprig_server::rig::presets;
+use wiprig_server::rig::sink::SeriesCollector;
 use wiprig_server::rig::spec::CampaignSpec;
 
 fn paper_b(link: LinkKind) -> CampaignSpec {
@@ -79,7 +81,7 @@ fn paper_a_per_step_estimates_are_within_ten_percent_and_the_bound_holds() {
     assert!(r.metrics.tilt_bound_held);
 }
 
-fn assert_same_series(a: &RunResult, b: &RunResult) {
+fn assert_same_series(a: &CollectedRun, b: &CollectedRun) {
     assert_eq!(a.series.len(), b.series.len());
     for ch in ["theta", "phi", "fd_hat", "voltage"] {
         let (x, y) = (a.series.channel(ch).unwrap(), b.series.channel(ch).unwrap());
@@ -130,7 +132,7 @@ fn a_firmware_killed_mid_run_ends_the_run_link_lost_with_its_data() {
     };
     let spec = paper_b(LinkKind::Pty);
     let mut link = PtyLink::spawn(&doomed).expect("spawn firmware under timeout");
-    let r = lockstep::run(&spec, 1, &mut link).unwrap();
+    let r = lockstep_collected(&spec, 1, &mut link);
     let RunEnd::LinkLost { at_s, message } = &r.end else {
         panic!("expected link_lost, got {:?}", r.end)
     };
@@ -194,7 +196,8 @@ fn campaign_specs_reject_bad_values_naming_the_field() {
                 path: "/nonexistent/tty".into(),
                 baud: 9600
             },
-            "rust"
+            "rust",
+            &SerialDevices::Paths
         )
         .is_err()
     );
@@ -337,19 +340,20 @@ impl wiprig_server::rig::link::Link for FallsSilent {
 
 #[test]
 fn a_lockstep_dut_that_falls_silent_ends_the_run_as_link_lost_after_the_silence_limit() {
-    use wiprig_server::rig::lockstep::{self, MAX_SILENCE, RunEnd};
+    use wiprig_server::rig::lockstep::{MAX_SILENCE, RunEnd};
     let spec = CampaignSpec::from_json(
         r#"{"name": "x", "link": "in-process", "timing": {"reply_timeout_ms": 250},
             "scenarios": [{"name": "s", "duration_s": 600}]}"#,
     )
     .unwrap();
-    let inner = wiprig_server::rig::campaign::open_link(&spec.link, "rust").unwrap();
+    let inner =
+        wiprig_server::rig::campaign::open_link(&spec.link, "rust", &SerialDevices::Paths).unwrap();
     let mut link = FallsSilent {
         inner,
         answered: 2000,
     };
     let started = std::time::Instant::now();
-    let r = lockstep::run(&spec, 0, &mut link).unwrap();
+    let r = lockstep_collected(&spec, 0, &mut link);
     let took = started.elapsed();
     let RunEnd::LinkLost { at_s, message } = &r.end else {
         panic!("ended {:?}", r.end);
@@ -361,7 +365,7 @@ fn a_lockstep_dut_that_falls_silent_ends_the_run_as_link_lost_after_the_silence_
 }
 
 /// FNV-1a over every sample's bit pattern, channel by channel.
-fn series_digest(r: &RunResult) -> u64 {
+fn series_digest(r: &CollectedRun) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for channel in wiprig_server::rig::series::CHANNELS {
         for v in r.series.channel(channel).unwrap() {
@@ -385,3 +389,17 @@ fn lockstep_series_are_bit_for_bit_those_of_the_recorded_digest() {
 }
 
 const GOLDEN_DIGEST: u64 = 0x1f72_88d5_fcad_6000;
+
+/// Scenario `index` of `spec` in lockstep over `link`, keeping the series.
+fn lockstep_collected(
+    spec: &CampaignSpec,
+    index: usize,
+    link: &mut dyn wiprig_server::rig::link::Link,
+) -> CollectedRun {
+    let mut sink = SeriesCollector::default();
+    let result = lockstep::run(spec, index, link, &mut sink).unwrap();
+    CollectedRun {
+        result,
+        series: sink.series(),
+    }
+}

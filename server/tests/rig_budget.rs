@@ -8,11 +8,11 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use wiprig_plant_emulator::{Input, Params, Plant, PlantConfig, PlantState, Push};
 use wiprig_protocol::Frame;
-use wiprig_server::rig::campaign::open_link;
-use wiprig_server::rig::link::{Link, LinkError};
-use wiprig_server::rig::lockstep::{RunResult, RunVerdict};
+use wiprig_server::rig::campaign::{CollectedRun, open_link};
+use wiprig_server::rig::link::{Link, LinkError, SerialDevices};
+use wiprig_server::rig::lockstep::RunVerdict;
+use wiprig_server::rig::sink::SeriesCollector;
 use wiprig_server::rig::spec::CampaignSpec;
-use wiprig_server::rig::tap::RunTap;
 
 fn realtime_spec(duration_s: f64, timing_extra: &str) -> String {
     format!(
@@ -177,20 +177,22 @@ impl Link for StallingLink {
     }
 }
 
-fn stalled_run(stall: Duration) -> (RunResult, Vec<Instant>) {
+fn stalled_run(stall: Duration) -> (CollectedRun, Vec<Instant>) {
     let spec = CampaignSpec::from_json(&realtime_spec(2.5, "")).unwrap();
     let sends = Arc::new(Mutex::new(Vec::new()));
     let mut link = StallingLink {
-        inner: open_link(&spec.link, "rust").unwrap(),
+        inner: open_link(&spec.link, "rust", &SerialDevices::Paths).unwrap(),
         first: None,
         after: Duration::from_millis(1000),
         stall,
         stalled: false,
         sends: sends.clone(),
     };
-    let r = wiprig_server::rig::realtime::run(&spec, 0, &mut link, RunTap::default()).unwrap();
+    let mut sink = SeriesCollector::default();
+    let result = wiprig_server::rig::realtime::run(&spec, 0, &mut link, &mut sink).unwrap();
     let sends = sends.lock().unwrap().clone();
-    (r, sends)
+    let series = sink.series();
+    (CollectedRun { result, series }, sends)
 }
 
 #[test]

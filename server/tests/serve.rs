@@ -170,6 +170,24 @@ fn configured_limits_and_the_serial_allowlist_refuse_with_the_field_named() {
             .contains("serial device `board`"),
         "{v}"
     );
+    // The link table names the device by its allowlist name, never its path.
+    let (status, links) = server.json("GET", "/api/links", None);
+    assert_eq!(status, 200, "{links}");
+    let names: Vec<&str> = (links.as_array().unwrap().iter())
+        .map(|l| l["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["in-process", "wire", "pty", "serial"]);
+    let serial = &links[3];
+    assert_eq!(serial["devices"], serde_json::json!(["board"]), "{links}");
+    assert_eq!(
+        (
+            serial["exclusive"].as_bool(),
+            serial["line_budget"].as_bool()
+        ),
+        (Some(true), Some(true))
+    );
+    assert_eq!(links[0]["carries_bytes"], false, "{links}");
+    assert!(!links.to_string().contains("/dev/"), "{links}");
 }
 
 /// RFC 3339 UTC with milliseconds, compared as text: same length, same zone.

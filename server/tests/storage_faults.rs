@@ -100,9 +100,15 @@ fn a_run_whose_end_meets_a_lock_held_by_another_process_is_stored_once_it_is_rel
         c
     });
     let locked_at = Instant::now();
-    // The run ends ~2 s in; its first attempt to store gives up at the 5 s busy timeout.
+    // The run ends ~2 s in; its first attempt to store (its last chunks, then its end) gives
+    // up at the 5 s busy timeout.
     let deadline = Instant::now() + Duration::from_secs(20);
-    while logged(&log, &format!("run {run}: its end: not stored yet")).is_empty() {
+    let retrying = || {
+        logged(&log, "not stored yet")
+            .iter()
+            .any(|l| l.contains(&format!("run {run}: ")))
+    };
+    while !retrying() {
         assert!(
             Instant::now() < deadline,
             "no retry logged: {:?}",
@@ -131,9 +137,13 @@ fn a_run_whose_end_meets_a_lock_held_by_another_process_is_stored_once_it_is_rel
     assert_eq!(v["campaign"]["status"], "completed", "{v}");
     // With all its data: 2 s at the default 1 kHz.
     assert!(stored_samples(&server, run) >= 1990);
-    assert_eq!(
-        logged(&log, &format!("run {run}: its end: stored after")).len(),
-        1,
+    // The write that met the lock says when it got through, once (its last chunk, or its end).
+    let stored_after: Vec<String> = logged(&log, "stored after")
+        .into_iter()
+        .filter(|l| l.contains(&format!("run {run}: ")))
+        .collect();
+    assert!(
+        (1..=2).contains(&stored_after.len()),
         "{:?}",
         log.lock().unwrap()
     );

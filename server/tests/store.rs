@@ -5,17 +5,81 @@ mod common;
 
 use std::path::PathBuf;
 use std::time::Instant;
-use wiprig_server::rig::campaign::{PlannedResult, run_campaign};
-use wiprig_server::rig::link::LinkKind;
-use wiprig_server::rig::lockstep::RunResult;
+use wiprig_server::rig::campaign::{CollectedRun, run_all};
+use wiprig_server::rig::link::{LinkKind, SerialDevices};
+use wiprig_server::rig::lockstep::RigError;
+use wiprig_server::rig::metrics::metric_values;
+use wiprig_server::rig::plan::{Limits, Plan, PlannedRun};
 use wiprig_server::rig::presets::preset;
 use wiprig_server::rig::series::CHANNELS;
+use wiprig_server::rig::sink::{CHUNK_SAMPLES, SeriesChunk, SeriesCollector};
 use wiprig_server::rig::spec::CampaignSpec;
-use wiprig_server::rig::sweep;
+use wiprig_server::runner::record::{chunk_record, run_record};
 use wiprig_server::store::{
-    CampaignFilter, CampaignId, CampaignStatus, NewRun, RunId, RunStatus, Store, StoreError,
-    metric_values,
+    CampaignFilter, CampaignId, CampaignStatus, NewCampaign, NewRun, RunId, RunStatus, Store,
+    StoreError,
 };
+
+/// A planned run and what it gave.
+type PlannedResult = (PlannedRun, Result<CollectedRun, RigError>);
+
+fn plan_of(spec: &CampaignSpec) -> Plan {
+    Plan::build(spec.clone(), &Limits::default()).unwrap()
+}
+
+/// Every run of `spec`, in plan order, with its series.
+fn run_campaign(spec: &CampaignSpec) -> Vec<PlannedResult> {
+    let plan = plan_of(spec);
+    let finished = run_all(
+        &plan,
+        1,
+        &SerialDevices::Paths,
+        |_| SeriesCollector::default(),
+        |_, _, _, _| {},
+    );
+    finished
+        .into_iter()
+        .map(|f| {
+            let series = f.sink.series();
+            let result = f.result.map(|result| CollectedRun { result, series });
+            (plan.runs[f.run].clone(), result)
+        })
+        .collect()
+}
+
+/// Stores a campaign row for `spec`.
+async fn create_campaign(
+    store: &Store,
+    spec: &CampaignSpec,
+    preset: Option<&str>,
+) -> Result<CampaignId, StoreError> {
+    let document = serde_json::to_value(spec).unwrap();
+    store
+        .create_campaign(&NewCampaign {
+            name: &spec.name,
+            seed: spec.seed,
+            preset,
+            spec: &document,
+        })
+        .await
+}
+
+/// Stores a run's end as the runner does: its chunks, then its record.
+async fn finish(store: &Store, id: RunId, r: &CollectedRun) -> Result<(), StoreError> {
+    let chunks = (0..r.series.len().div_ceil(CHUNK_SAMPLES))
+        .map(|index| {
+            let first_sample = index * CHUNK_SAMPLES;
+            std::sync::Arc::new(chunk_record(SeriesChunk {
+                index,
+                first_sample,
+                columns: r.series.copy_range(first_sample, CHUNK_SAMPLES),
+            }))
+        })
+        .collect();
+    // Chunks of a run that is no longer running are ignored, as the store documents.
+    store.append_chunks(id, chunks).await?;
+    store.finish_run(id, &run_record(&r.result)?).await
+}
 
 /// A unique SQLite file in its own temp dir, removed (with its WAL and SHM) on drop.
 struct TempDb {
@@ -52,14 +116,14 @@ async fn store_campaign(
     spec: &CampaignSpec,
     results: &[PlannedResult],
 ) -> (CampaignId, Vec<RunId>) {
-    let cid = store.create_campaign(spec, Some("paper-b")).await.unwrap();
+    let cid = create_campaign(store, spec, Some("paper-b")).await.unwrap();
     store
         .set_campaign_status(cid, CampaignStatus::Running, None)
         .await
         .unwrap();
     let mut ids = Vec::new();
     for (ordinal, (plan, result)) in results.iter().enumerate() {
-        let single = sweep::apply(spec, plan).unwrap();
+        let single = plan.spec().clone();
         let link = String::from(single.link.clone());
         let id = store
             .create_run(NewRun {
@@ -67,17 +131,14 @@ async fn store_campaign(
                 ordinal: ordinal as u32,
                 label: &plan.label,
                 sweep_values: &plan.values,
-                run_spec: &single,
+                run_spec: &serde_json::to_value(&single).unwrap(),
                 seed: single.seed,
                 link: &link,
             })
             .await
             .unwrap();
         store.mark_run_running(id).await.unwrap();
-        store
-            .finish_run(id, result.as_ref().unwrap())
-            .await
-            .unwrap();
+        finish(store, id, result.as_ref().unwrap()).await.unwrap();
         ids.push(id);
     }
     store
@@ -92,7 +153,7 @@ fn bits(v: &[f64]) -> Vec<u64> {
 }
 
 /// Everything stored for `id` equals `result`.
-async fn assert_run_matches(store: &Store, id: RunId, result: &RunResult) {
+async fn assert_run_matches(store: &Store, id: RunId, result: &CollectedRun) {
     let row = store.get_run(id).await.unwrap().unwrap();
     assert_eq!(row.status, RunStatus::Completed);
     assert_eq!(row.passed, Some(result.passed));
@@ -122,7 +183,10 @@ async fn assert_run_matches(store: &Store, id: RunId, result: &RunResult) {
             .collect();
     assert!(expect.contains_key("max_tilt_rad") && expect.contains_key("frames_lost"));
     assert_eq!(metrics, expect);
-    assert_eq!(store.run_verdicts(id).await.unwrap(), result.criteria);
+    assert_eq!(
+        serde_json::to_value(store.run_verdicts(id).await.unwrap()).unwrap(),
+        serde_json::to_value(&result.criteria).unwrap()
+    );
 
     let series = store.read_series(id, &[], None, None).await.unwrap();
     assert_eq!(series.len(), CHANNELS.len());
@@ -140,7 +204,7 @@ async fn a_campaign_round_trips_and_survives_a_reopen() {
     let db = TempDb::new("roundtrip");
     // 9 s at 1 kHz: two chunks of 8192 samples per channel, so windows cross a chunk edge.
     let spec = short_paper_b(9.0);
-    let results = run_campaign(&spec, 1, |_, _, _| {});
+    let results = run_campaign(&spec);
     assert_eq!(results.len(), 2);
 
     let store = Store::open(db.path()).await.unwrap();
@@ -201,7 +265,7 @@ async fn a_campaign_round_trips_and_survives_a_reopen() {
     assert_eq!(c.preset.as_deref(), Some("paper-b"));
     assert_eq!(c.spec, serde_json::to_value(&spec).unwrap());
     assert!(c.started_at.is_some() && c.finished_at.is_some());
-    let second = store.create_campaign(&spec, None).await.unwrap();
+    let second = create_campaign(&store, &spec, None).await.unwrap();
     let all = store
         .list_campaigns(&CampaignFilter::default(), 1, 10)
         .await
@@ -255,7 +319,7 @@ async fn a_campaign_round_trips_and_survives_a_reopen() {
     assert_eq!(runs[1].label, "hfmc-on");
     assert_eq!(
         runs[1].run_spec,
-        serde_json::to_value(sweep::apply(&spec, &sweep::plan(&spec)[1]).unwrap()).unwrap()
+        serde_json::to_value(plan_of(&spec).runs[1].spec().clone()).unwrap()
     );
     store.integrity_check().await.unwrap();
     store.close().await;
@@ -283,7 +347,7 @@ async fn a_sixty_second_run_stores_under_three_megabytes() {
     spec.link = LinkKind::InProcess;
     spec.scenarios = vec![full.scenarios[1].clone()];
     assert_eq!(spec.scenarios[0].duration_s, 60.0);
-    let results = run_campaign(&spec, 1, |_, _, _| {});
+    let results = run_campaign(&spec);
     let r = results[0].1.as_ref().unwrap();
     let samples = r.series.len();
     assert!(samples >= 60_000, "{samples} samples");
@@ -323,17 +387,19 @@ async fn a_sixty_second_run_stores_under_three_megabytes() {
 async fn recovery_marks_runs_left_running_and_never_touches_finished_ones() {
     let db = TempDb::new("recover");
     let spec = short_paper_b(1.0);
-    let results = run_campaign(&spec, 1, |_, _, _| {});
+    let results = run_campaign(&spec);
     let store = Store::open(db.path()).await.unwrap();
     let (done_campaign, done_ids) = store_campaign(&store, &spec, &results).await;
 
     // A campaign that crashed mid-run: run 0 finished, run 1 running, run 2 queued.
-    let cid = store.create_campaign(&spec, Some("paper-b")).await.unwrap();
+    let cid = create_campaign(&store, &spec, Some("paper-b"))
+        .await
+        .unwrap();
     store
         .set_campaign_status(cid, CampaignStatus::Running, None)
         .await
         .unwrap();
-    let single = sweep::apply(&spec, &sweep::plan(&spec)[0]).unwrap();
+    let single = plan_of(&spec).runs[0].spec().clone();
     let mut ids = Vec::new();
     for ordinal in 0..3 {
         ids.push(
@@ -343,7 +409,7 @@ async fn recovery_marks_runs_left_running_and_never_touches_finished_ones() {
                     ordinal,
                     label: "hfmc-off",
                     sweep_values: &[],
-                    run_spec: &single,
+                    run_spec: &serde_json::to_value(&single).unwrap(),
                     seed: single.seed,
                     link: "in-process",
                 })
@@ -353,7 +419,7 @@ async fn recovery_marks_runs_left_running_and_never_touches_finished_ones() {
     }
     let first = results[0].1.as_ref().unwrap();
     store.mark_run_running(ids[0]).await.unwrap();
-    store.finish_run(ids[0], first).await.unwrap();
+    finish(&store, ids[0], first).await.unwrap();
     store.mark_run_running(ids[1]).await.unwrap();
     drop(store); // no close: as a crash would leave it
 
@@ -403,14 +469,14 @@ async fn recovery_marks_runs_left_running_and_never_touches_finished_ones() {
 async fn transitions_errors_and_cascading_delete() {
     let db = TempDb::new("errors");
     let spec = short_paper_b(0.5);
-    let results = run_campaign(&spec, 1, |_, _, _| {});
+    let results = run_campaign(&spec);
     let store = Store::open(db.path()).await.unwrap();
     let (cid, ids) = store_campaign(&store, &spec, &results).await;
     let r = results[0].1.as_ref().unwrap();
 
     // A finished run is never rewritten; a finished campaign never changes.
     let invalid = |e: Result<(), StoreError>| matches!(e, Err(StoreError::Invalid { .. }));
-    assert!(invalid(store.finish_run(ids[0], r).await));
+    assert!(invalid(finish(&store, ids[0], r).await));
     assert!(invalid(store.mark_run_running(ids[0]).await));
     assert!(invalid(store.fail_run(ids[0], "late").await));
     assert!(invalid(
@@ -425,7 +491,7 @@ async fn transitions_errors_and_cascading_delete() {
     assert!(store.get_run(9999).await.unwrap().is_none());
     assert!(store.get_campaign(9999).await.unwrap().is_none());
     assert!(not_found(&store.mark_run_running(9999).await.unwrap_err()));
-    assert!(not_found(&store.finish_run(9999, r).await.unwrap_err()));
+    assert!(not_found(&finish(&store, 9999, r).await.unwrap_err()));
     assert!(not_found(&store.list_runs(9999).await.unwrap_err()));
     assert!(not_found(
         &store
@@ -454,19 +520,20 @@ async fn transitions_errors_and_cascading_delete() {
         .await
         .unwrap();
     assert!(empty["t"].is_empty());
+    let document = serde_json::to_value(&spec).unwrap();
     let new_run = |campaign_id, ordinal| NewRun {
         campaign_id,
         ordinal,
         label: "x",
         sweep_values: &[],
-        run_spec: &spec,
+        run_spec: &document,
         seed: 1,
         link: "in-process",
     };
     assert!(not_found(
         &store.create_run(new_run(9999, 0)).await.unwrap_err()
     ));
-    let open = store.create_campaign(&spec, None).await.unwrap();
+    let open = create_campaign(&store, &spec, None).await.unwrap();
     store.create_run(new_run(open, 0)).await.unwrap();
     assert!(matches!(
         store.create_run(new_run(open, 0)).await,
@@ -479,7 +546,14 @@ async fn transitions_errors_and_cascading_delete() {
     let row = store.get_run(failed).await.unwrap().unwrap();
     assert_eq!(row.status, RunStatus::Error);
     assert_eq!((row.passed, row.error.as_deref()), (None, Some("no DUT")));
-    assert!(store.read_series(failed, &[], None, None).await.unwrap()["t"].is_empty());
+    assert!(store.read_series(failed, &["t"], None, None).await.unwrap()["t"].is_empty());
+    assert!(
+        store
+            .read_series(failed, &[], None, None)
+            .await
+            .unwrap()
+            .is_empty()
+    );
 
     // Deleting a campaign removes its runs and everything under them.
     let count = |table: &'static str| {
@@ -514,10 +588,9 @@ async fn transitions_errors_and_cascading_delete() {
 #[tokio::test]
 async fn a_run_larger_than_one_insert_batch_round_trips_and_is_checkpointed() {
     use wiprig_server::rig::series::{Row, Series};
-    use wiprig_server::store::CHUNK_SAMPLES;
     let db = TempDb::new("batches");
     let spec = short_paper_b(0.5);
-    let mut results = run_campaign(&spec, 1, |_, _, _| {});
+    let mut results = run_campaign(&spec);
     results.truncate(1);
     let r = results[0].1.as_mut().unwrap();
     // 11 full chunks and a partial one per channel: 12 x 12 = 144 chunk rows.
@@ -531,7 +604,7 @@ async fn a_run_larger_than_one_insert_batch_round_trips_and_is_checkpointed() {
     }
     r.series = long;
     let first = r.criteria[0].clone();
-    r.criteria = (0..200)
+    r.result.criteria = (0..200)
         .map(|i| {
             let mut v = first.clone();
             v.message = format!("copy {i}");
@@ -565,7 +638,7 @@ async fn a_run_larger_than_one_insert_batch_round_trips_and_is_checkpointed() {
 fn a_checkpoint_dropped_with_its_runtime_does_not_stick() {
     let db = TempDb::new("dropped-checkpoint");
     let spec = short_paper_b(0.2);
-    let mut results = run_campaign(&spec, 1, |_, _, _| {});
+    let mut results = run_campaign(&spec);
     results.truncate(1);
     let first = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -2,13 +2,15 @@
 // their sweep point, verdict (an invalid run with its reason) and headline metrics; polled while
 // the campaign is not over.
 
-import { api, h, num, date, elapsed, badge, runVerdictBadge, verdictCounts, TERMINAL_CAMPAIGN } from "../util.js";
+import { api, h, num, date, elapsed, badge, runVerdictBadge, verdictCounts, withUnit, headlineMetrics, TERMINAL_CAMPAIGN } from "../util.js";
 import { section, metaList, messageBox, firmwareText, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
 
 export async function campaignView(root, [id], ctx) {
   const msg = messageBox();
   const head = h("div");
   const tbody = h("tbody");
+  // The headline metrics' columns: the campaign record's `summary` of each run has them.
+  const headline = headlineMetrics();
   root.append(
     head,
     msg.el,
@@ -23,7 +25,7 @@ export async function campaignView(root, [id], ctx) {
           h(
             "thead",
             {},
-            h("tr", {}, ["#", "Label", "Sweep point", "Status", "Verdict", "Max tilt", "Final φ", "F̂d error RMS", "Firmware", "Links"].map((c) =>
+            h("tr", {}, ["#", "Label", "Sweep point", "Status", "Verdict", ...headline.map((m) => m.title), "Firmware", "Links"].map((c) =>
               h("th", { scope: "col" }, c))),
           ),
           tbody,
@@ -84,9 +86,7 @@ export async function campaignView(root, [id], ctx) {
           h("td", {}, badge(r.status)),
           h("td", { class: "verdict-cell" }, runVerdictBadge(r),
             r.verdict === "invalid" && r.invalid ? h("div", { class: "invalid-reason" }, r.invalid) : null),
-          h("td", { class: "num" }, m.max_tilt_deg != null ? `${num(m.max_tilt_deg, 3)}°` : "—"),
-          h("td", { class: "num" }, m.final_phi_rad != null ? `${num(m.final_phi_rad, 3)} rad` : "—"),
-          h("td", { class: "num" }, m.fd_error_rms_n != null ? `${num(m.fd_error_rms_n, 3)} N` : "—"),
+          headline.map((d) => h("td", { class: "num" }, m[d.name] != null ? withUnit(d.name, m[d.name], 3) : "—")),
           h("td", {}, firmwareText(r.firmware)),
           h("td", {}, links),
         );

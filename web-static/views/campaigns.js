@@ -27,15 +27,16 @@ export async function campaignsView(root, _params, ctx) {
     { id: "preset", name: "preset" },
     presets.map((p) => h("option", { value: p.name }, `${p.name} — ${p.description}`)),
   );
-  const linkSelect = (id) =>
-    h(
-      "select",
-      { id, name: "link" },
-      h("option", { value: "" }, "as in the spec"),
-      h("option", { value: "wire" }, "wire (codec in the loop)"),
-      h("option", { value: "in-process" }, "in-process"),
-      h("option", { value: "pty" }, "pty (firmware process)"),
+  // The link kinds and this server's serial devices, from the rig's link table.
+  const links = await api("/api/links", { signal: ctx.signal });
+  const linkOptions = () =>
+    links.flatMap((l) =>
+      l.devices.length || l.line_budget
+        ? l.devices.map((d) => h("option", { value: `${l.name}:${d}` }, `${l.name}:${d} (${l.summary})`))
+        : [h("option", { value: l.name }, `${l.name} (${l.summary})`)],
     );
+  const linkSelect = (id) =>
+    h("select", { id, name: "link" }, h("option", { value: "" }, "as in the spec"), linkOptions());
   const presetLink = linkSelect("preset-link");
   const specLink = linkSelect("spec-link");
   const specText = h("textarea", {

@@ -4,19 +4,24 @@
 // budget gets a banner (invalid: not judged; or judged anyway) and its figures marked as not
 // counted. A run not over yet reloads the view when it ends.
 
-import { api, h, num, date, elapsed, unitOf, badge, runVerdictBadge, TERMINAL_RUN } from "../util.js";
+import { api, h, num, date, elapsed, unitOf, metricDefs, badge, runVerdictBadge, TERMINAL_RUN } from "../util.js";
 import { timePlot, barPlot, COLORS } from "../plots.js";
 import { hook, section, metaList, firmwareText, criterionCard, budgetBanner, isInvalid, lateText } from "./common.js";
 import { runLimits, runPlotSpecs, stallIntervals, PLOT_CHANNELS } from "./run-plots.js";
 
-/** Every scalar metric and timing figure of a run, with its unit. */
+/**
+ * Every scalar metric of the metrics table that the run's record holds, with its unit: run
+ * metrics, then timing figures, each by name (the order the record's keys come in; the derived
+ * `step_*` figures are not fields of the record, so not listed).
+ */
 function metricsTable(metrics, timing) {
   const rows = [];
-  for (const [k, v] of Object.entries(metrics || {})) {
-    if (typeof v === "number" || typeof v === "boolean") rows.push([k, v]);
-  }
-  for (const [k, v] of Object.entries(timing || {})) {
-    if (typeof v === "number") rows.push([k, v]);
+  const byName = (a, b) => (a.name < b.name ? -1 : a.name > b.name ? 1 : 0);
+  for (const [group, record] of [["run", metrics], ["timing", timing]]) {
+    for (const d of metricDefs().filter((m) => m.group === group).sort(byName)) {
+      const v = (record || {})[d.name];
+      if (typeof v === "number" || (group === "run" && typeof v === "boolean")) rows.push([d.name, v]);
+    }
   }
   return h(
     "table",
@@ -175,8 +180,8 @@ export async function runView(root, [id], ctx) {
   if (steps.length) root.append(counted(stepsSection(steps, ctx)));
 
   root.append(counted(section("Metrics", h("div", { class: "table-wrap" }, metricsTable(run.metrics, run.timing)))));
-  if (Array.isArray(run.faults) && run.faults.length) {
-    root.append(section("Faults injected", h("pre", { class: "json" }, JSON.stringify(run.faults, null, 2))));
+  if (Array.isArray(run.dut_reports) && run.dut_reports.length) {
+    root.append(section("Fault frames the DUT sent", h("pre", { class: "json" }, JSON.stringify(run.dut_reports, null, 2))));
   }
 }
 

@@ -2,7 +2,7 @@
 // counters, the rig's timing budget (its stalls, the breach if any), the timing verdicts, the
 // period jitter histogram with the overrun threshold, and the host's real-time check.
 
-import { api, h, num, badge } from "../util.js";
+import { api, h, num, badge, metricDefs } from "../util.js";
 import { histogramPlot } from "../plots.js";
 import { section, metaList, criterionCard, budgetBanner, breachText, lateText, isInvalid, ON_BUDGET } from "./common.js";
 
@@ -107,7 +107,7 @@ export async function timingView(root, [id], ctx) {
     ),
   );
   if (run.budget) root.append(budgetSection(run));
-  const timingNames = new Set(["period_jitter_p50_us", "period_jitter_p99_us", "period_jitter_max_us", "overruns", "rtt_p50_us", "rtt_p99_us", "frames_lost", "crc_errors", "late_replies"]);
+  const timingNames = new Set(metricDefs().filter((d) => d.group === "timing").map((d) => d.name));
   const tc = criteria.filter((c) => timingNames.has(c.metric));
   if (tc.length) root.append(section("Timing verdicts", h("ul", { class: "criteria" }, tc.map(criterionCard))));
   const buckets = t.jitter_histogram || [];

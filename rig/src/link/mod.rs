@@ -12,7 +12,7 @@ mod noise;
 mod pty;
 mod wire;
 
-pub use devices::set_serial_devices;
+pub use devices::SerialDevices;
 pub use in_process::InProcessLink;
 pub(crate) use noise::LineNoise;
 pub use pty::{FirmwareCommand, PtyLink, SerialLink};
@@ -48,12 +48,102 @@ pub enum LinkKind {
     },
 }
 
+/// Which firmware a link can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FirmwareChoice {
+    /// Only the Rust firmware, linked into the rig.
+    BuiltIn,
+    /// Any firmware build the rig can start as a process (see `spec::FIRMWARES`).
+    Process,
+    /// None: the board runs what was flashed on it.
+    Board,
+}
+
+/// What a kind of link can do. One row per kind in [`LINKS`]: validation, the planner, the
+/// runner and `GET /api/presets` read these instead of matching on the kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct LinkCapabilities {
+    /// As written in a spec (`serial` stands for `serial:PATH[@BAUD]`).
+    pub name: &'static str,
+    /// The DUT runs on the rig's simulated clock: deterministic, no wall time.
+    pub simulated: bool,
+    /// The link carries octets, so byte corruption can be injected on it.
+    pub carries_bytes: bool,
+    /// A run needs the rig to itself (one port: no other run beside it).
+    pub exclusive: bool,
+    pub firmware: FirmwareChoice,
+    /// The link has a line rate that must carry the loop's frames (checked at submission).
+    pub line_budget: bool,
+    pub summary: &'static str,
+}
+
+/// Every link kind and what it can do.
+pub const LINKS: [LinkCapabilities; 4] = [
+    LinkCapabilities {
+        name: "in-process",
+        simulated: true,
+        carries_bytes: false,
+        exclusive: false,
+        firmware: FirmwareChoice::BuiltIn,
+        line_budget: false,
+        summary: "the Rust firmware called directly, frames passed as values",
+    },
+    LinkCapabilities {
+        name: "wire",
+        simulated: true,
+        carries_bytes: true,
+        exclusive: false,
+        firmware: FirmwareChoice::BuiltIn,
+        line_budget: false,
+        summary: "the Rust firmware in-process behind the full codec (CRC, COBS)",
+    },
+    LinkCapabilities {
+        name: "pty",
+        simulated: false,
+        carries_bytes: true,
+        exclusive: false,
+        firmware: FirmwareChoice::Process,
+        line_budget: false,
+        summary: "a firmware process on a pseudo-terminal",
+    },
+    LinkCapabilities {
+        name: "serial",
+        simulated: false,
+        carries_bytes: true,
+        exclusive: true,
+        firmware: FirmwareChoice::Board,
+        line_budget: true,
+        summary: "a real UART to a board (an allowlisted device)",
+    },
+];
+
 impl LinkKind {
     pub const DEFAULT_SERIAL_BAUD: u32 = 460_800;
 
+    /// What this kind of link can do.
+    pub fn capabilities(&self) -> &'static LinkCapabilities {
+        let name = match self {
+            LinkKind::InProcess => "in-process",
+            LinkKind::Wire => "wire",
+            LinkKind::Pty => "pty",
+            LinkKind::Serial { .. } => "serial",
+        };
+        // Every kind has its row (a test walks them).
+        LINKS.iter().find(|c| c.name == name).unwrap_or(&LINKS[0])
+    }
+
     /// Whether the link's DUT runs on the rig's simulated clock (deterministic, no wall time).
     pub fn is_simulated(&self) -> bool {
-        matches!(self, LinkKind::InProcess | LinkKind::Wire)
+        self.capabilities().simulated
+    }
+
+    /// The line rate the loop's frames must fit, for a link that has one.
+    pub fn baud(&self) -> Option<u32> {
+        match self {
+            LinkKind::Serial { baud, .. } => Some(*baud),
+            _ => None,
+        }
     }
 }
 
@@ -61,10 +151,8 @@ impl LinkKind {
 /// period at `rate_hz` (10 bits per octet, COBS and delimiter included), with the figures;
 /// `None` when it can, or when the link carries no octets at a line rate.
 pub fn budget_refusal(link: &LinkKind, rate_hz: u32) -> Option<String> {
-    let LinkKind::Serial { baud, .. } = link else {
-        return None;
-    };
-    let budget = wiprig_protocol::control_loop_budget(*baud, rate_hz);
+    let baud = link.baud().filter(|_| link.capabilities().line_budget)?;
+    let budget = wiprig_protocol::control_loop_budget(baud, rate_hz);
     if budget.fits() {
         return None;
     }
@@ -158,5 +246,37 @@ pub trait Link: Send {
     /// hardware, in-process links); else whether SCHED_FIFO was granted.
     fn raise_dut_priority(&mut self, _cpu: Option<usize>) -> Option<bool> {
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_link_kind_has_its_row_and_round_trips_its_name() {
+        for (text, kind) in [
+            ("in-process", LinkKind::InProcess),
+            ("wire", LinkKind::Wire),
+            ("pty", LinkKind::Pty),
+            (
+                "serial:/dev/ttyUSB0@460800",
+                LinkKind::Serial {
+                    path: "/dev/ttyUSB0".into(),
+                    baud: 460_800,
+                },
+            ),
+        ] {
+            assert_eq!(text.parse::<LinkKind>().unwrap(), kind);
+            let name = text.split(':').next().unwrap();
+            assert_eq!(kind.capabilities().name, name);
+        }
+        let names: Vec<_> = LINKS.iter().map(|c| c.name).collect();
+        assert_eq!(names.len(), 4);
+        assert!(
+            names
+                .iter()
+                .all(|n| names.iter().filter(|m| *m == n).count() == 1)
+        );
     }
 }

@@ -6,7 +6,7 @@
 //! The rig's loops are synchronous (the real-time one on its own OS thread), so each link owns a
 //! small current-thread tokio runtime and blocks on it per operation.
 
-use super::{LineNoise, Link, LinkError};
+use super::{LineNoise, Link, LinkError, SerialDevices};
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -120,17 +120,17 @@ fn current_thread_runtime() -> Result<tokio::runtime::Runtime, LinkError> {
 pub struct SerialLink(StreamLink);
 
 impl SerialLink {
-    /// Opens `device`: a path, or a name of the server's device table
-    /// ([`super::set_serial_devices`]). A named device's errors name it, not its path (the
-    /// error goes into records anyone may read); the path goes to the server log.
-    pub fn open(device: &str, baud: u32) -> Result<Self, LinkError> {
+    /// Opens `device`, read as `devices` says: a path, or a name of an allowlist. A named
+    /// device's errors name it, not its path (the error goes into records anyone may read);
+    /// the path goes to the log.
+    pub fn open(device: &str, baud: u32, devices: &SerialDevices) -> Result<Self, LinkError> {
         let runtime = current_thread_runtime()?;
-        let named = match super::devices::serial_device(device) {
+        let named = match devices.resolve(device) {
             super::devices::Device::Path => None,
             super::devices::Device::Named(path) => Some(path),
             super::devices::Device::Unknown => {
                 return Err(LinkError::Open(format!(
-                    "serial device `{device}` is not in this server's allowlist"
+                    "serial device `{device}` is not in the allowlist"
                 )));
             }
         };

@@ -4,11 +4,13 @@
 //! `sum(x^2) - n mean^2` cancels catastrophically (a 40 N estimate with 0.1 N of noise).
 //!
 //! Names of the scalar metrics are the DESIGN.md vocabulary; criteria refer to them by name via
-//! [`RunMetrics::get`] and [`TimingMetrics::get`].
+//! [`RunMetrics::get`] and [`TimingMetrics::get`]. Each is one row of [`table::METRICS`].
 
 mod config;
+pub mod table;
 
 pub use config::*;
+pub use table::{METRICS, MetricDef, metric_values};
 
 use serde::{Deserialize, Serialize};
 
@@ -116,77 +118,16 @@ pub struct RunMetrics {
 }
 
 impl RunMetrics {
-    /// Every scalar [`get`](Self::get) answers. The `step_*` names are derived from `steps`
-    /// (worst step wins): |mean T_d_hat - true T_d| in N m, the same relative to |true T_d|
-    /// (steps with zero true torque skipped: no relative error exists), and std of T_d_hat.
-    pub const NAMES: &'static [&'static str] = &[
-        "max_tilt_rad",
-        "max_tilt_deg",
-        "tilt_limit_deg",
-        "tilt_bound_held",
-        "fell",
-        "fd_error_mean_n",
-        "fd_error_std_n",
-        "fd_error_rms_n",
-        "fd_error_max_abs_n",
-        "td_error_rms_nm",
-        "fd_estimate_lag_s",
-        "fd_change_onset_s",
-        "step_td_error_max_abs_nm",
-        "step_td_error_max_rel",
-        "step_td_std_max_nm",
-        "final_phi_rad",
-        "max_abs_phi_rad",
-        "max_abs_voltage_v",
-        "saturation_fraction",
-        "samples",
-        "nonfinite_samples",
-        "duration_s",
-    ];
+    /// Every scalar [`get`](Self::get) answers, in [`table::METRICS`] order (built from it at
+    /// compile time). The `step_*` names are derived from `steps` (worst step wins): |mean
+    /// T_d_hat - true T_d| in N m, the same relative to |true T_d| (steps with zero true torque
+    /// skipped: no relative error exists), and std of T_d_hat.
+    pub const NAMES: &'static [&'static str] = &table::RUN_NAMES;
 
     /// A scalar metric by its DESIGN name (bools as 0/1); `None` for an unknown name, a figure
-    /// that was not measured, or a run/window without usable samples.
+    /// that was not measured, or a run/window without usable samples (see [`table::Needs`]).
     pub fn get(&self, name: &str) -> Option<f64> {
-        let b = |x: bool| if x { 1.0 } else { 0.0 };
-        let finite = self.samples.saturating_sub(self.nonfinite_samples);
-        match name {
-            "tilt_limit_deg" => return Some(self.tilt_limit_deg),
-            "samples" => return Some(self.samples as f64),
-            "nonfinite_samples" => return Some(self.nonfinite_samples as f64),
-            "duration_s" => return Some(self.duration_s),
-            "fell" if self.samples > 0 => return Some(b(self.fell)),
-            "saturation_fraction" if self.samples > 0 => return Some(self.saturation_fraction),
-            _ if finite == 0 => return None,
-            _ => {}
-        }
-        Some(match name {
-            "max_tilt_rad" => self.max_tilt_rad,
-            "max_tilt_deg" => self.max_tilt_deg,
-            "tilt_bound_held" => b(self.tilt_bound_held),
-            "fd_error_mean_n" => self.fd_error_mean_n,
-            "fd_error_std_n" => self.fd_error_std_n,
-            "fd_error_rms_n" => self.fd_error_rms_n,
-            "fd_error_max_abs_n" => self.fd_error_max_abs_n,
-            "td_error_rms_nm" => self.td_error_rms_nm,
-            "fd_estimate_lag_s" => self.fd_estimate_lag_s?,
-            "fd_change_onset_s" => self.fd_change_onset_s?,
-            "step_td_error_max_abs_nm" => {
-                self.worst_step(|s| s.mean_td_hat_nm.map(|m| (m - s.true_torque_nm).abs()))?
-            }
-            "step_td_error_max_rel" => self.worst_step(|s| {
-                let m = s.mean_td_hat_nm.filter(|_| s.true_torque_nm.abs() > 1e-9)?;
-                Some((m - s.true_torque_nm).abs() / s.true_torque_nm.abs())
-            })?,
-            "step_td_std_max_nm" => self.worst_step(|s| s.std_td_hat_nm)?,
-            "final_phi_rad" => self.final_phi_rad,
-            "max_abs_phi_rad" => self.max_abs_phi_rad,
-            "max_abs_voltage_v" => self.max_abs_voltage_v,
-            _ => return None,
-        })
-    }
-
-    fn worst_step(&self, f: impl Fn(&StepStats) -> Option<f64>) -> Option<f64> {
-        self.steps.iter().filter_map(f).reduce(f64::max)
+        table::find(name)?.run_value(self)
     }
 
     /// Why [`get`](Self::get) answered `None` for `name`, for a verdict's message.

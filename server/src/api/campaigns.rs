@@ -3,29 +3,20 @@
 
 use super::openapi::{Created, ErrorBody};
 use super::{ApiError, AppState};
-use crate::config::{Limits, ServerConfig};
-use crate::rig::campaign;
+use crate::config::ServerConfig;
 use crate::rig::link::LinkKind;
+use crate::rig::plan::Plan;
 use crate::rig::presets;
 use crate::rig::spec::CampaignSpec;
-use crate::rig::sweep;
-use crate::store::{CampaignFilter, CampaignId, CampaignStatus, NewRun};
+use crate::runner::record::PlanDocuments;
+use crate::store::{CampaignFilter, CampaignId, CampaignStatus};
+use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::IntoResponse;
-use axum::routing::get;
-use axum::{Json, Router};
 use serde::Deserialize;
 use serde_json::{Value, json};
-
-pub fn router() -> Router<AppState> {
-    Router::new()
-        .route("/campaigns", get(list).post(create))
-        .route("/campaigns/{id}", get(get_one))
-        .route("/campaigns/{id}/cancel", axum::routing::post(cancel))
-        .route("/campaigns/{id}/rerun", axum::routing::post(rerun))
-}
 
 /// A request body: a preset by name, or a full spec, optionally with a link override.
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
@@ -104,7 +95,7 @@ pub(super) async fn create(
                 format!("unknown preset `{name}` (known: {})", known.join(", ")),
             )
         })?,
-        (None, Some(spec)) => CampaignSpec::from_json(&spec.to_string())?,
+        (None, Some(spec)) => CampaignSpec::parse(&spec.to_string())?,
         _ => {
             return Err(ApiError::bad_request(
                 "body",
@@ -138,61 +129,20 @@ async fn start(
     }
     let mut spec = spec;
     resolve_serial(&state.config, &mut spec.link)?;
-    spec.validate()?;
-    check_limits(&state.config.limits, &spec)?;
-    let plans = sweep::plan(&spec);
-    let max_runs = state.config.limits.max_runs_per_campaign;
-    if plans.len() > max_runs {
-        return Err(ApiError::bad_request(
-            "sweep",
-            format!(
-                "{} runs is more than the {max_runs} allowed per campaign",
-                plans.len()
-            ),
-        ));
-    }
-    // Every run's exact spec is validated and stored before anything runs, so a bad sweep
-    // point is a 400 now, not a failed run later.
-    let singles = plans
-        .iter()
-        .map(|p| sweep::apply(&spec, p))
-        .collect::<Result<Vec<_>, _>>()?;
-    for single in &singles {
-        // A sweep may not reach past the limits or to another device either.
-        check_limits(&state.config.limits, single)?;
-        if single.link != spec.link {
-            return Err(ApiError::bad_request(
-                "sweep",
-                "a sweep may not vary the link",
-            ));
-        }
-    }
-    let links: Vec<String> = singles.iter().map(|s| s.link.to_string()).collect();
-    let runs: Vec<NewRun> = plans
-        .iter()
-        .zip(&singles)
-        .zip(&links)
-        .enumerate()
-        .map(|(i, ((plan, single), link))| NewRun {
-            campaign_id: 0,
-            ordinal: i as u32,
-            label: &plan.label,
-            sweep_values: &plan.values,
-            run_spec: single,
-            seed: single.seed,
-            link,
-        })
-        .collect();
+    // Validated, limited, budgeted and expanded once: a bad sweep point, a link that cannot
+    // carry the loop or a run over the limits is a 400 now, not a failed run later.
+    let plan = Plan::build(spec, &state.config.limits.plan_limits())?;
+    let documents = PlanDocuments::of(&plan)?;
     // One transaction: a storage fault leaves neither a campaign nor any of its runs behind.
     let (id, run_ids) = state
         .store
-        .create_campaign_with_runs(&spec, preset, &runs)
+        .create_campaign_with_runs(&documents.campaign(&plan, preset), &documents.runs(&plan))
         .await?;
-    state.runner.submit(
-        id,
-        run_ids.into_iter().zip(singles).collect(),
-        campaign::is_exclusive(&spec),
-    );
+    drop(documents);
+    let exclusive = plan.is_exclusive();
+    state
+        .runner
+        .submit(id, run_ids.into_iter().zip(plan.runs).collect(), exclusive);
     let location = format!("/api/campaigns/{id}");
     Ok((
         StatusCode::ACCEPTED,
@@ -212,31 +162,6 @@ fn resolve_serial(config: &ServerConfig, link: &mut LinkKind) -> Result<(), ApiE
             .serial_device(path, *baud)
             .map_err(|e| ApiError::bad_request("link", e))?;
         path.clone_from(&device.name);
-    }
-    Ok(())
-}
-
-/// The server's per-request limits on duration and rate.
-fn check_limits(limits: &Limits, spec: &CampaignSpec) -> Result<(), ApiError> {
-    if spec.timing.rate_hz > limits.max_rate_hz {
-        return Err(ApiError::bad_request(
-            "timing.rate_hz",
-            format!(
-                "{} Hz is above this server's limit of {} Hz",
-                spec.timing.rate_hz, limits.max_rate_hz
-            ),
-        ));
-    }
-    for (i, s) in spec.scenarios.iter().enumerate() {
-        if s.duration_s > limits.max_duration_s {
-            return Err(ApiError::bad_request(
-                format!("scenarios[{i}].duration_s"),
-                format!(
-                    "{} s is above this server's limit of {} s",
-                    s.duration_s, limits.max_duration_s
-                ),
-            ));
-        }
     }
     Ok(())
 }
@@ -264,7 +189,7 @@ pub(super) async fn rerun(
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
     let campaign = campaign_by_id(&state, &id).await?;
-    let spec = CampaignSpec::from_json(&campaign.spec.to_string())?;
+    let spec = CampaignSpec::parse(&campaign.spec.to_string())?;
     start(&state, spec, campaign.preset.as_deref()).await
 }
 
@@ -363,10 +288,15 @@ pub(super) async fn get_one(
     let runs = state.store.list_runs(id).await?;
     // Each run with what a campaign's table shows (so a page needs no request per run); the
     // whole record is at its location.
+    let headline = crate::rig::metrics::table::headline();
     let runs: Vec<Value> = runs
         .iter()
         .map(|r| {
             let metric = |name: &str| r.metrics.as_ref().and_then(|m| m.get(name)).cloned();
+            // The metrics table's headline columns, as the stored record has them.
+            let summary: serde_json::Map<String, Value> = (headline.iter())
+                .map(|(d, _)| (d.name.to_string(), json!(metric(d.name))))
+                .collect();
             json!({
                 "id": r.id,
                 "label": r.label,
@@ -378,11 +308,7 @@ pub(super) async fn get_one(
                 "mode": r.run_spec.pointer("/timing/mode"),
                 "firmware": r.firmware,
                 "error": r.error,
-                "summary": {
-                    "max_tilt_deg": metric("max_tilt_deg"),
-                    "final_phi_rad": metric("final_phi_rad"),
-                    "fd_error_rms_n": metric("fd_error_rms_n"),
-                },
+                "summary": summary,
                 "location": format!("/api/runs/{}", r.id),
             })
         })

@@ -5,17 +5,13 @@
 
 use super::openapi::ErrorBody;
 use super::{ApiError, AppState};
+use crate::rig::metrics::{self, table::Better};
 use crate::store::RunId;
+use axum::Json;
 use axum::extract::{Query, State};
-use axum::routing::get;
-use axum::{Json, Router};
 use serde::Deserialize;
 use serde_json::{Value, json};
 use std::collections::{BTreeMap, HashMap};
-
-pub fn router() -> Router<AppState> {
-    Router::new().route("/compare", get(compare))
-}
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
@@ -46,31 +42,10 @@ fn parse_side(field: &str, s: &str) -> Result<Side, ApiError> {
     }
 }
 
-/// Which way is better for a metric: -1 lower, +1 higher, 0 neither (a wheel travel, say).
-fn better(name: &str) -> i8 {
-    if name == "tilt_bound_held" {
-        return 1;
-    }
-    let lower = [
-        "error",
-        "max_tilt",
-        "fell",
-        "saturation",
-        "max_abs_voltage",
-        "jitter",
-        "overruns",
-        "rtt",
-        "frames_lost",
-        "crc_errors",
-        "late_replies",
-        "lag",
-        "step_td",
-    ];
-    if lower.iter().any(|k| name.contains(k)) {
-        -1
-    } else {
-        0
-    }
+/// Which way is better for a metric, from the metrics table. A name it does not know (a row an
+/// older version stored under a name since retired) has no direction: its change is `changed`.
+fn better(name: &str) -> Better {
+    metrics::table::find(name).map_or(Better::None, |d| d.better)
 }
 
 fn diff(
@@ -87,8 +62,8 @@ fn diff(
             "same"
         } else {
             match (better(name), delta > 0.0) {
-                (0, _) => "changed",
-                (1, true) | (-1, false) => "improvement",
+                (Better::None, _) => "changed",
+                (Better::Higher, true) | (Better::Lower, false) => "improvement",
                 _ => "regression",
             }
         };

@@ -11,21 +11,15 @@ use super::{ApiError, AppState};
 use crate::rig::series::CHANNELS;
 use crate::runner::live::LiveEvent;
 use crate::store::{RunId, RunStatus};
-use axum::Router;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::IntoResponse;
 use axum::response::sse::{Event, KeepAlive, Sse};
-use axum::routing::get;
 use serde_json::json;
 use std::convert::Infallible;
 use std::time::Duration;
 use tokio::sync::{broadcast, mpsc};
 use tokio_stream::wrappers::ReceiverStream;
-
-pub fn router() -> Router<AppState> {
-    Router::new().route("/runs/{id}/live", get(live))
-}
 
 /// How often a viewer of a queued run checks whether it has started (in memory, cheap).
 const QUEUED_POLL: Duration = Duration::from_millis(200);

@@ -1,15 +1,18 @@
-//! The REST API under `/api`. One router per resource; shared state through axum `State`:
-//! health, model, presets, campaigns (create from a preset or spec, list, get, cancel, rerun),
-//! runs (record, decimated series, CSV, live SSE), compare, the OpenAPI document and the
-//! dashboard. [`serve`] runs it behind a listener with read timeouts and a connection cap.
+//! The REST API under `/api`, one list of routes in [`api_routes`]; shared state through axum
+//! `State`: health, model, presets, links, metrics, campaigns (create from a preset or spec, list,
+//! get, cancel, rerun), runs (record, decimated series, CSV, live SSE), compare, the OpenAPI
+//! document and the dashboard. [`serve`] runs it behind a listener with read timeouts and a
+//! connection cap.
 
 mod auth;
 mod body;
 mod campaigns;
 mod compare;
 mod error;
+mod links;
 mod listen;
 mod live;
+mod metrics;
 mod model;
 pub mod openapi;
 mod presets;
@@ -24,10 +27,13 @@ use crate::config::ServerConfig;
 use crate::runner::Runner;
 use crate::store::Store;
 use axum::extract::{DefaultBodyLimit, State};
-use axum::{Json, Router, routing::get};
+use axum::{Json, Router};
 use serde_json::{Value, json};
 use std::sync::Arc;
 use tokio::sync::Semaphore;
+use utoipa::OpenApi;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// What every handler shares.
 #[derive(Clone)]
@@ -61,17 +67,11 @@ impl AppState {
     }
 
     /// The state of a server with `config`; its queue runs `config.workers` lockstep runs at once.
-    /// Its serial allowlist becomes the device table links open by name, so records and errors
-    /// name a device as the request did (`serial:f2808@460800`), never by its path.
+    /// Its serial allowlist is the table its runs open devices by name from, so records and
+    /// errors name a device as the request did (`serial:f2808@460800`), never by its path.
     pub fn new(store: Store, config: ServerConfig) -> Self {
-        crate::rig::link::set_serial_devices(
-            config
-                .serial
-                .iter()
-                .map(|d| (d.name.clone(), d.path.clone())),
-        );
         Self {
-            runner: Runner::new(store.clone(), config.workers),
+            runner: Runner::new(store.clone(), config.workers, config.serial_devices()),
             store,
             live_slots: Arc::new(Semaphore::new(config.limits.live_streams())),
             config: Arc::new(config),
@@ -81,17 +81,33 @@ impl AppState {
     }
 }
 
+/// Every API route with its OpenAPI operation, both from the handler's `#[utoipa::path]`
+/// annotation (its method and its `/api/...` path): a route is documented by being listed here,
+/// and nothing is documented that is not served. One `routes!` per path (it gives all its
+/// handlers' methods to each of its paths).
+pub(crate) fn api_routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(openapi::ApiDoc::openapi())
+        .routes(routes!(health))
+        .routes(routes!(model::model))
+        .routes(routes!(presets::list))
+        .routes(routes!(links::list))
+        .routes(routes!(metrics::list))
+        .routes(routes!(campaigns::list, campaigns::create))
+        .routes(routes!(campaigns::get_one))
+        .routes(routes!(campaigns::cancel))
+        .routes(routes!(campaigns::rerun))
+        .routes(routes!(runs::get_one))
+        .routes(routes!(runs::series))
+        .routes(routes!(runs::series_csv))
+        .routes(routes!(live::live))
+        .routes(routes!(compare::compare))
+}
+
 /// The whole application router.
 pub fn router(state: AppState) -> Router {
     let body_limit = state.config.limits.max_body_bytes;
-    let api = Router::new()
-        .route("/health", get(health))
-        .merge(model::router())
-        .merge(presets::router())
-        .merge(campaigns::router())
-        .merge(runs::router())
-        .merge(live::router())
-        .merge(compare::router())
+    let (api, _) = api_routes().split_for_parts();
+    let api = api
         // The last layer runs first: the token is checked before a body is read.
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),
@@ -102,7 +118,7 @@ pub fn router(state: AppState) -> Router {
             auth::require_token,
         ));
     Router::new()
-        .nest("/api", api)
+        .merge(api)
         .merge(openapi::router())
         .merge(crate::web::router())
         .layer(DefaultBodyLimit::max(body_limit))

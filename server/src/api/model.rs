@@ -1,13 +1,9 @@
 //! `GET /api/model`: the linearization of the reference parameter set (what `wiprig model`
 //! prints), so a dashboard or CI job can read it without the CLI.
 
-use axum::{Json, Router, http::StatusCode, routing::get};
+use axum::{Json, http::StatusCode};
 use serde_json::{Value, json};
 use wiprig_plant_emulator::{Linearization, Params};
-
-pub fn router() -> Router<super::AppState> {
-    Router::new().route("/model", get(model))
-}
 
 pub(crate) fn model_json(params: &Params) -> Option<Value> {
     let lin = Linearization::analytic(params);

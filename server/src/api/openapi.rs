@@ -1,5 +1,6 @@
-//! `GET /api/openapi.json` (utoipa, from the handlers' own annotations) and Swagger UI at
-//! `/api/docs`, served from files vendored into the binary (no download at build or run time).
+//! `GET /api/openapi.json` (utoipa, from the handlers' own annotations, collected by the same
+//! list that serves them: [`super::api_routes`]) and Swagger UI at `/api/docs`, served from
+//! files vendored into the binary (no download at build or run time).
 
 use super::AppState;
 use axum::Router;
@@ -58,39 +59,27 @@ impl Modify for BearerAuth {
     }
 }
 
+/// The document's info, shared schemas, bearer scheme and tags; [`super::api_routes`] adds the
+/// paths.
 #[derive(OpenApi)]
 #[openapi(
     info(
         title = "wiprig",
         description = "Hardware-in-the-loop rig for a wheeled inverted pendulum controller: campaigns, runs, series, live telemetry, comparisons. Mutating requests need `Authorization: Bearer <token>` when the server has a token configured.",
     ),
-    paths(
-        super::health,
-        super::model::model,
-        super::presets::list,
-        super::campaigns::create,
-        super::campaigns::list,
-        super::campaigns::get_one,
-        super::campaigns::cancel,
-        super::campaigns::rerun,
-        super::runs::get_one,
-        super::runs::series,
-        super::runs::series_csv,
-        super::live::live,
-        super::compare::compare,
-        openapi_json,
-    ),
+    // The API's paths come from `api_routes`; this one is served by Swagger UI's router.
+    paths(openapi_json),
     components(schemas(ErrorBody, ErrorDetail, Created, Health)),
     modifiers(&BearerAuth),
     tags(
-        (name = "server"), (name = "model"), (name = "campaigns"), (name = "runs"), (name = "compare"),
+        (name = "server"), (name = "model"), (name = "metrics"), (name = "campaigns"), (name = "runs"), (name = "compare"),
     ),
 )]
 pub struct ApiDoc;
 
-/// The document served at `/api/openapi.json`.
+/// The document served at `/api/openapi.json`: [`ApiDoc`] with every route's operation.
 pub fn document() -> utoipa::openapi::OpenApi {
-    ApiDoc::openapi()
+    super::api_routes().into_openapi()
 }
 
 /// Declared only for the document (the route itself is Swagger UI's).

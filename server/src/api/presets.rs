@@ -1,14 +1,8 @@
 //! `GET /api/presets`: the built-in campaigns.
 
-use super::AppState;
 use crate::rig::presets::{PRESETS, preset_json};
-use axum::routing::get;
-use axum::{Json, Router};
+use axum::Json;
 use serde_json::{Value, json};
-
-pub fn router() -> Router<AppState> {
-    Router::new().route("/presets", get(list))
-}
 
 #[utoipa::path(get, path = "/api/presets", tag = "campaigns",
     responses((status = 200, description = "Name, description and full spec of each built-in campaign", body = [Object])))]

@@ -6,22 +6,14 @@ use super::series_cache::SeriesKey;
 use super::{ApiError, AppState};
 use crate::rig::series::CHANNELS;
 use crate::store::RunId;
+use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::IntoResponse;
-use axum::routing::get;
-use axum::{Json, Router};
 use serde::Deserialize;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
-
-pub fn router() -> Router<AppState> {
-    Router::new()
-        .route("/runs/{id}", get(get_one))
-        .route("/runs/{id}/series", get(series))
-        .route("/runs/{id}/series.csv", get(series_csv))
-}
 
 /// The run a path names: 400 for an id that is not a number.
 pub(super) fn run_id(id: &str) -> Result<RunId, ApiError> {

@@ -1,40 +1,33 @@
-//! `wiprig bench [--json] [--quick] [--with-peer] [--only NAME,...]`: the performance figures of
-//! issue 8 next to their baselines (see `server/src/bench`). Exit 0 when every figure was
-//! measured, whatever the targets say (they are reported, met or not); 2 when one could not be.
+//! `wiprig bench ...`: the benchmarks are their own binary, `wiprig-bench` (crate `bench/`),
+//! built next to this one; this subcommand runs it with the same arguments, as cargo runs its
+//! `cargo-*` subcommands, so the server carries none of the benchmark code.
 
-use crate::bench::{self, Options};
+use anyhow::Context;
 use clap::Args;
 
 #[derive(Debug, Args)]
+#[command(disable_help_flag = true)]
 pub struct BenchArgs {
-    /// Print the report as JSON instead of a table.
-    #[arg(long)]
-    json: bool,
-    /// Short real-time runs and fewer repetitions (a smoke test, seconds not minutes).
-    #[arg(long)]
-    quick: bool,
-    /// Also run the Python peer (creates bench/peer/.venv from PyPI when missing).
-    #[arg(long)]
-    with_peer: bool,
-    /// Only these sections: lockstep, peer, realtime, store, api, sweep.
-    #[arg(long, value_delimiter = ',', value_name = "NAME,...")]
-    only: Vec<String>,
+    /// Everything `wiprig-bench` takes (`wiprig bench --help` shows it).
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    args: Vec<String>,
 }
 
-pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
-    let opts = Options {
-        quick: args.quick,
-        with_peer: args.with_peer,
-        only: args.only.clone(),
-        verbose: true,
-    };
-    let report = bench::run(&opts)?;
-    let text = if args.json {
-        let mut s = serde_json::to_string_pretty(&report)?;
-        s.push('\n');
-        s
-    } else {
-        report.to_text()
-    };
-    super::emit(&text)
+/// Runs `wiprig-bench` from this binary's directory and returns its exit code.
+pub fn run(args: &BenchArgs) -> anyhow::Result<std::process::ExitCode> {
+    let me = std::env::current_exe().context("cannot find this binary's path")?;
+    let bench = me.with_file_name(format!("wiprig-bench{}", std::env::consts::EXE_SUFFIX));
+    if !bench.exists() {
+        anyhow::bail!(
+            "{} is missing: build it with `cargo build --release -p wiprig-bench` (or `cargo build --release`)",
+            bench.display()
+        );
+    }
+    let status = std::process::Command::new(&bench)
+        .args(&args.args)
+        .status()
+        .with_context(|| format!("cannot run {}", bench.display()))?;
+    Ok(std::process::ExitCode::from(
+        status.code().map_or(2, |c| c.clamp(0, 255) as u8),
+    ))
 }

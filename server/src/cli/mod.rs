@@ -47,7 +47,8 @@ enum Command {
     Presets,
     /// Run the HTTP API server.
     Serve(serve::ServeArgs),
-    /// Measure the performance figures next to their baselines (targets reported, not enforced).
+    /// Measure the performance figures next to their baselines (targets reported, not enforced):
+    /// runs the `wiprig-bench` binary built next to this one.
     Bench(bench::BenchArgs),
     /// Measure the timing this host gives a real-time loop and the highest rate within the rig's
     /// budget (exit 0 when the check ran, whatever the verdict; 2 error).
@@ -85,7 +86,12 @@ pub fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Serve(args) => serve::run(&args),
         Command::Design(args) => design::run(&args),
-        Command::Bench(args) => bench::run(&args),
+        Command::Bench(args) => {
+            return bench::run(&args).unwrap_or_else(|e| {
+                eprintln!("wiprig: error: {e:#}");
+                ExitCode::from(2)
+            });
+        }
         Command::CheckHost(args) => check_host::run(&args),
     };
     match result {

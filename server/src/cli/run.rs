@@ -1,10 +1,13 @@
 //! `wiprig run <campaign.json | preset>`: runs a campaign on the rig and judges it.
 //! Exit 0 when every criterion of every run passed, 1 when one failed, 2 on an error.
 
-use crate::rig::campaign::{self, PlannedResult};
-use crate::rig::link::LinkKind;
-use crate::rig::lockstep::{RunEnd, RunResult, RunVerdict};
+use crate::rig::campaign;
+use crate::rig::link::{LinkKind, SerialDevices};
+use crate::rig::lockstep::{RigError, RunEnd, RunResult, RunVerdict};
+use crate::rig::metrics;
+use crate::rig::plan::{Limits, Plan, PlannedRun};
 use crate::rig::presets;
+use crate::rig::sink::{RunSink, SeriesChunk, SeriesCollector};
 use crate::rig::spec::{CampaignSpec, TimingMode};
 use anyhow::Context;
 use clap::Args;
@@ -73,7 +76,7 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
             // The same refusal the server makes: a key named twice means different things to
             // different parsers.
             crate::json_strict::check_unique_keys(&text).with_context(|| args.campaign.clone())?;
-            CampaignSpec::from_json(&text).with_context(|| args.campaign.clone())?
+            CampaignSpec::parse(&text).with_context(|| args.campaign.clone())?
         }
     };
     if let Some(link) = &args.link {
@@ -98,34 +101,77 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
     if let Some(seed) = args.seed {
         spec.seed = seed;
     }
-    spec.validate().context("campaign")?;
     Ok(spec)
 }
 
-pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
-    let spec = load(args)?;
-    let progress = std::io::stderr().is_terminal();
-    let workers = args.workers.unwrap_or_else(|| campaign::max_workers(&spec));
-    let results = campaign::run_campaign(&spec, workers, |done, total, (plan, r)| {
-        let status = match r {
-            Ok(r) => verdict_word(r),
-            Err(_) => "ERROR",
-        };
-        if progress {
-            eprintln!("[{done}/{total}] {} ... {status}", plan.label);
-        }
-    });
-    eprint!("{}", summary_table(&results));
-    if let Some(dir) = &args.csv_dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        for r in results.iter().filter_map(|(_, r)| r.as_ref().ok()) {
-            let path = dir.join(format!("{}-{}.csv", spec.name, r.scenario));
-            std::fs::write(&path, r.series.to_csv())
-                .with_context(|| format!("cannot write {}", path.display()))?;
+/// `wiprig run`'s sink: with `--csv-dir`, each run's series, written as CSV when the run ends
+/// (a failure to write is kept, and reported after the summary).
+struct CsvSink {
+    path: Option<PathBuf>,
+    series: SeriesCollector,
+    error: Option<anyhow::Error>,
+}
+
+impl RunSink for CsvSink {
+    fn chunk(&mut self, chunk: SeriesChunk) -> Result<(), SeriesChunk> {
+        match self.path {
+            Some(_) => self.series.chunk(chunk),
+            None => Ok(()),
         }
     }
+
+    fn finish(&mut self, _result: &RunResult) {
+        let Some(path) = &self.path else { return };
+        if let Err(e) = std::fs::write(path, self.series.series().to_csv()) {
+            self.error =
+                Some(anyhow::Error::new(e).context(format!("cannot write {}", path.display())));
+        }
+    }
+}
+
+/// A run of the plan and its outcome.
+type PlannedResult<'a> = (&'a PlannedRun, Result<RunResult, RigError>);
+
+pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
+    let plan = Plan::build(load(args)?, &Limits::default()).context("campaign")?;
+    let spec = &plan.spec;
+    let progress = std::io::stderr().is_terminal();
+    let workers = args.workers.unwrap_or_else(|| plan.max_workers());
+    if let Some(dir) = &args.csv_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let csv_sink = |run: &PlannedRun| CsvSink {
+        path: (args.csv_dir.as_ref()).map(|d| d.join(format!("{}-{}.csv", spec.name, run.label))),
+        series: SeriesCollector::default(),
+        error: None,
+    };
+    let finished = campaign::run_all(
+        &plan,
+        workers,
+        &SerialDevices::Paths,
+        csv_sink,
+        |done, total, run, r| {
+            let status = match r {
+                Ok(r) => verdict_word(r),
+                Err(_) => "ERROR",
+            };
+            if progress {
+                eprintln!("[{done}/{total}] {} ... {status}", run.label);
+            }
+        },
+    );
+    let mut results: Vec<PlannedResult> = Vec::with_capacity(finished.len());
+    let mut csv_error = None;
+    for f in finished {
+        csv_error = csv_error.or(f.sink.error);
+        results.push((&plan.runs[f.run], f.result));
+    }
+    eprint!("{}", summary_table(&results));
+    if let Some(e) = csv_error {
+        return Err(e);
+    }
     if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&results_json(&spec, &results))? + "\n";
+        let text = serde_json::to_string_pretty(&results_json(spec, &results))? + "\n";
         if path.as_os_str() == "-" {
             super::emit(&text)?;
         } else {
@@ -134,7 +180,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
         }
     }
     if let Some(path) = &args.junit {
-        std::fs::write(path, junit_xml(&spec, &results))
+        std::fs::write(path, junit_xml(spec, &results))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     if let Some((plan, Err(e))) = results.iter().find(|(_, r)| r.is_err()) {
@@ -177,7 +223,7 @@ fn results_json(spec: &CampaignSpec, results: &[PlannedResult]) -> serde_json::V
                 "criteria": r.criteria,
                 "timing": r.timing,
                 "firmware": r.firmware,
-                "faults": r.faults,
+                "dut_reports": r.dut_reports,
                 "realtime": r.realtime,
                 "budget": r.budget,
                 "seed": r.seed,
@@ -189,11 +235,15 @@ fn results_json(spec: &CampaignSpec, results: &[PlannedResult]) -> serde_json::V
     json!({"campaign": spec, "runs": runs})
 }
 
+/// One line per run: its verdict, the metrics table's headline figures with their units, and
+/// its criteria.
 fn summary_table(results: &[PlannedResult]) -> String {
-    let mut out = format!(
-        "{:<24} {:>7} {:>10} {:>12} {:>12}  criteria\n",
-        "scenario", "verdict", "max tilt", "final phi", "F_d rms err"
-    );
+    let headline = metrics::table::headline();
+    let mut out = format!("{:<24} {:>7}", "scenario", "verdict");
+    for (_, h) in &headline {
+        out.push_str(&format!(" {:>w$}", h.cli_label, w = h.cli_width));
+    }
+    out.push_str("  criteria\n");
     for (plan, r) in results {
         match r {
             Ok(r) => {
@@ -213,13 +263,19 @@ fn summary_table(results: &[PlannedResult]) -> String {
                         format!(" (interrupted at {at_s:.3} s: {reason})")
                     }
                 };
+                let figures: String = (headline.iter())
+                    .map(|(d, h)| {
+                        let v = match d.field(&r.metrics, &r.timing) {
+                            Some(v) => format!("{v:.2} {}", d.unit),
+                            None => "-".into(),
+                        };
+                        format!(" {v:>w$}", w = h.cli_width)
+                    })
+                    .collect();
                 out.push_str(&format!(
-                    "{:<24} {:>7} {:>8.2} ° {:>8.2} rad {:>10.2} N  {}{}\n",
+                    "{:<24} {:>7}{figures}  {}{}\n",
                     r.scenario,
                     verdict,
-                    r.metrics.max_tilt_deg,
-                    r.metrics.final_phi_rad,
-                    r.metrics.fd_error_rms_n,
                     match &r.invalid {
                         Some(why) => format!("not judged: {why}"),
                         None if failed.is_empty() => format!("{} passed", r.criteria.len()),

@@ -12,14 +12,17 @@
 
 pub mod live;
 mod persist;
+pub mod record;
+mod sink;
 
 use crate::rig::campaign;
-use crate::rig::lockstep::{RigError, RunEnd, RunResult};
-use crate::rig::spec::CampaignSpec;
-use crate::rig::tap::{ChunkSink, RunTap, SeriesChunk};
-use crate::store::{CampaignId, CampaignStatus, RunId, Store, StoreError};
+use crate::rig::link::SerialDevices;
+use crate::rig::lockstep::{RigError, RunResult};
+use crate::rig::plan::PlannedRun;
+use crate::store::{CampaignId, CampaignStatus, ChunkRecord, RunId, Store, StoreError};
 use live::LiveHub;
 use persist::persistently;
+use sink::{CHUNK_BACKLOG, StoreSink};
 use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -28,11 +31,8 @@ use tokio::sync::{Semaphore, mpsc};
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
-/// Full chunks a run may get ahead of the store writer (each ~0.8 MB in memory).
-const CHUNK_BACKLOG: usize = 4;
-
-/// One run the queue will carry out: its stored id and its exact spec.
-pub type QueuedRun = (RunId, CampaignSpec);
+/// One run the queue will carry out: its stored id and its planned run.
+pub type QueuedRun = (RunId, PlannedRun);
 
 /// The queue. Cheap to clone.
 #[derive(Clone)]
@@ -42,6 +42,8 @@ pub struct Runner {
 
 struct Inner {
     store: Store,
+    /// How a serial link's device is read: the config's allowlist.
+    devices: SerialDevices,
     workers: u32,
     slots: Semaphore,
     cancels: Mutex<HashSet<CampaignId>>,
@@ -55,11 +57,12 @@ struct Inner {
 }
 
 impl Runner {
-    pub fn new(store: Store, workers: usize) -> Self {
+    pub fn new(store: Store, workers: usize, devices: SerialDevices) -> Self {
         let workers = workers.clamp(1, 64) as u32;
         Self {
             inner: Arc::new(Inner {
                 store,
+                devices,
                 workers,
                 slots: Semaphore::new(workers as usize),
                 cancels: Mutex::default(),
@@ -274,15 +277,17 @@ impl Runner {
                 return;
             }
             let next = queue.lock().map(|mut it| it.next()).unwrap_or(None);
-            let Some((run_id, spec)) = next else { return };
-            self.run_one(run_id, spec, exclusive).await;
+            let Some((run_id, planned)) = next else {
+                return;
+            };
+            self.run_one(run_id, planned, exclusive).await;
             drop(permit);
         }
     }
 
     /// Carries out one run: marks it running, runs it on a blocking thread with its taps, and
     /// stores the result (or the error).
-    async fn run_one(&self, run_id: RunId, spec: CampaignSpec, exclusive: bool) {
+    async fn run_one(&self, run_id: RunId, planned: PlannedRun, exclusive: bool) {
         let store = &self.inner.store;
         // Fails for good when the run was cancelled meanwhile: skip it.
         let what = format!("run {run_id}: status running");
@@ -307,28 +312,26 @@ impl Runner {
             stop.store(true, Ordering::Relaxed);
         }
         let (live_tx, batcher) = self.inner.live.open(run_id);
-        let (chunk_tx, chunk_rx) = mpsc::channel::<SeriesChunk>(CHUNK_BACKLOG);
+        let (chunk_tx, chunk_rx) = mpsc::channel::<ChunkRecord>(CHUNK_BACKLOG);
         let (recycle_tx, recycle_rx) = std::sync::mpsc::channel();
         let writer = tokio::spawn(write_chunks(
-            store.clone(),
+            self.clone(),
             run_id,
             chunk_rx,
             recycle_tx,
             stop.clone(),
         ));
-        let tap = RunTap {
-            live: Some(live_tx),
-            chunks: Some(ChunkSink {
-                tx: chunk_tx,
-                recycled: Arc::new(Mutex::new(recycle_rx)),
-                buffers: CHUNK_BACKLOG + 1,
-            }),
-            stop: Some(stop),
+        let mut sink = StoreSink {
+            live: live_tx,
+            chunks: chunk_tx,
+            recycled: recycle_rx,
+            stop,
         };
+        let devices = self.inner.devices.clone();
         let result =
-            tokio::task::spawn_blocking(move || campaign::run_scenario_tapped(&spec, 0, tap)).await;
-        // The tap's senders went with the run: the writer stores what is queued and ends; only
-        // then may the result decide which chunks are still missing.
+            tokio::task::spawn_blocking(move || campaign::run(&planned, &devices, &mut sink)).await;
+        // The sink's senders went with the run: the writer stores every chunk and ends; the
+        // run's end goes in after its last chunk.
         let disk_full = writer.await.unwrap_or(None);
         let status = self.store_result(run_id, result, disk_full).await;
         let _ = batcher.await;
@@ -354,18 +357,17 @@ impl Runner {
         let failure = match (result, disk_full) {
             (_, Some(full)) => format!("the run was stopped: {full}"),
             (Ok(Ok(r)), None) => {
-                match persistently(&what, shutdown, retry_result, || {
-                    store.finish_run(run_id, &r)
-                })
-                .await
-                {
-                    Ok(()) => {
-                        return match r.end {
-                            RunEnd::Completed => "completed",
-                            RunEnd::LinkLost { .. } => "link_lost",
-                            RunEnd::Interrupted { .. } => "interrupted",
-                        };
+                let stored = match record::run_record(&r) {
+                    Ok(rec) => {
+                        persistently(&what, shutdown, retry_result, || {
+                            store.finish_run(run_id, &rec)
+                        })
+                        .await
                     }
+                    Err(e) => Err(e),
+                };
+                match stored {
+                    Ok(()) => return r.end.status(),
                     // A full disk is retried as the short error record below: the whole
                     // result will not fit, but the few bytes that say why may.
                     Err(e) => format!("cannot store the result: {e}"),
@@ -396,51 +398,47 @@ fn retry_result(e: &StoreError) -> bool {
     e.is_transient() && !matches!(e, StoreError::Full(_))
 }
 
-/// Stores the chunks a run sends while it runs and hands their buffers back to the loop (so it
-/// never allocates one). A chunk that fails to store is written again with the result, so a
-/// failure here loses nothing; it is logged once per run (with a count at the end), not once
-/// per chunk. A full disk stops the run (`stop`): nothing more of it can be stored, and
-/// running on would only hide that. Returns that error then.
+/// Stores the chunks a run sends and hands their buffers back to the loop (so it never
+/// allocates one). A chunk write that fails for a while is retried like every other write of
+/// the queue ([`persist`]): the run's samples reach the store only as chunks, so none is
+/// dropped. A full disk stops the run (`stop`): nothing more of it can be stored, and running
+/// on would only hide that; the writer then takes no more chunks and returns that error.
 async fn write_chunks(
-    store: Store,
+    runner: Runner,
     run_id: RunId,
-    mut chunks: mpsc::Receiver<SeriesChunk>,
+    mut chunks: mpsc::Receiver<ChunkRecord>,
     recycle: std::sync::mpsc::Sender<Vec<Vec<f64>>>,
     stop: Arc<AtomicBool>,
 ) -> Option<StoreError> {
-    let (mut failed, mut total) = (0usize, 0usize);
-    let mut disk_full = None;
-    while let Some(chunk) = chunks.recv().await {
-        total += 1;
-        let chunk = Arc::new(chunk);
-        if disk_full.is_none() {
-            match store.append_chunk(run_id, chunk.clone()).await {
-                Ok(()) => {}
-                Err(e @ StoreError::Full(_)) => {
-                    eprintln!("wiprig: run {run_id}: stopped: {e}");
-                    stop.store(true, Ordering::Relaxed);
-                    disk_full = Some(e);
-                }
-                Err(e) => {
-                    if failed == 0 {
-                        eprintln!(
-                            "wiprig: run {run_id}: chunk not stored during the run ({e}); \
-                             it is stored with the result"
-                        );
-                    }
-                    failed += 1;
-                }
+    let store = &runner.inner.store;
+    while let Some(first) = chunks.recv().await {
+        // Whatever queued up meanwhile goes in the same transaction.
+        let mut batch = vec![Arc::new(first)];
+        while let Ok(more) = chunks.try_recv() {
+            batch.push(Arc::new(more));
+        }
+        let what = match batch.as_slice() {
+            [one] => format!("run {run_id}: series chunk {}", one.index),
+            more => format!("run {run_id}: {} series chunks", more.len()),
+        };
+        let stored = persistently(&what, &runner.inner.shutdown, retry_result, || {
+            store.append_chunks(run_id, batch.clone())
+        })
+        .await;
+        match stored {
+            Ok(()) => {}
+            Err(e @ StoreError::Full(_)) => {
+                eprintln!("wiprig: run {run_id}: stopped: {e}");
+                stop.store(true, Ordering::Relaxed);
+                return Some(e);
+            }
+            Err(e) => eprintln!("wiprig: {what}: not stored: {e}"),
+        }
+        for chunk in batch {
+            if let Ok(chunk) = Arc::try_unwrap(chunk) {
+                let _ = recycle.send(chunk.columns);
             }
         }
-        if let Ok(chunk) = Arc::try_unwrap(chunk) {
-            let _ = recycle.send(chunk.columns);
-        }
     }
-    if failed > 1 {
-        eprintln!(
-            "wiprig: run {run_id}: {failed} of {total} chunks were not stored during the run; \
-             they are stored with the result"
-        );
-    }
-    disk_full
+    None
 }

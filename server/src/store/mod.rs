@@ -3,9 +3,12 @@
 //! with `sqlx::migrate!` and applied by [`Store::open`].
 //!
 //! Runtime queries only (no compile-time macros, no `DATABASE_URL`). The rig loop never awaits
-//! the store: full chunks of a running run arrive through [`Store::append_chunk`] from a writer
-//! task (so a crash keeps the data so far), and the result, with the chunks not yet stored, is
-//! written once, in one transaction, by [`Store::finish_run`].
+//! the store: a running run's chunks arrive through [`Store::append_chunk`] from a writer task
+//! (so a crash keeps the data so far), and the run's end (row, metrics, verdicts) is written
+//! once, in one transaction, by [`Store::finish_run`], after its last chunk.
+//!
+//! The store knows only its own records ([`record`]): it imports nothing from the rig, so a
+//! second backend or another producer of runs (a rig agent) needs no rig types to store one.
 
 mod codec;
 mod connection;
@@ -13,26 +16,17 @@ mod error;
 mod parallel;
 mod reserve;
 
-use crate::rig::criteria::{Op, Verdict, Window};
-use crate::rig::lockstep::{RunEnd, RunResult};
-use crate::rig::metrics::{RunMetrics, TimingMetrics};
-use crate::rig::series::CHANNELS;
-use crate::rig::spec::CampaignSpec;
-use crate::rig::tap::SeriesChunk;
 use serde_json::Value;
 use sqlx::FromRow;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::str::FromStr;
 
 pub use codec::{DEFLATE, RAW, XOR_SHUFFLE_DEFLATE};
 pub use connection::{Store, StoreOptions};
 pub use error::StoreError;
+pub use record::{ChunkRecord, RunRecord, TIME_CHANNEL, VerdictRecord};
 pub use reserve::RESERVE_BYTES;
 pub use types::*;
-
-/// Samples per series chunk (64 KiB of raw f64 per channel chunk); the rig cuts the same chunks
-/// while a run runs.
-pub use crate::rig::tap::CHUNK_SAMPLES;
 
 /// Current time as SQL: RFC 3339 UTC with milliseconds.
 const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
@@ -45,12 +39,12 @@ macro_rules! sqlf {
     };
 }
 
+mod record;
 mod run_end;
 mod series;
 mod types;
 
 use error::invalid;
-use series::encode_in_place;
 use types::{CampaignRaw, RunRaw};
 
 const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.status, \
@@ -73,7 +67,7 @@ const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.
 
 const RUN_SELECT: &str = "SELECT id, campaign_id, ordinal, label, sweep_values, status, verdict, \
      \"end\", run_spec, seed, link, firmware_name, firmware_version, firmware_capabilities, \
-     protocol_version, metrics, timing, realtime, faults, error, started_at, finished_at, \
+     protocol_version, metrics, timing, realtime, dut_reports, error, started_at, finished_at, \
      invalid, budget, host FROM runs";
 
 const CAMPAIGN_FILTER: &str = " WHERE (?1 IS NULL OR c.status = ?1) \
@@ -86,10 +80,9 @@ impl Store {
     /// Records a submitted campaign, `queued`, with no runs.
     pub async fn create_campaign(
         &self,
-        spec: &CampaignSpec,
-        preset: Option<&str>,
+        campaign: &NewCampaign<'_>,
     ) -> Result<CampaignId, StoreError> {
-        Ok(self.create_campaign_with_runs(spec, preset, &[]).await?.0)
+        Ok(self.create_campaign_with_runs(campaign, &[]).await?.0)
     }
 
     /// Records a submitted campaign, `queued`, and its planned runs (each run's `campaign_id`
@@ -98,22 +91,20 @@ impl Store {
     /// out for a row whose commit failed.
     pub async fn create_campaign_with_runs(
         &self,
-        spec: &CampaignSpec,
-        preset: Option<&str>,
+        campaign: &NewCampaign<'_>,
         runs: &[NewRun<'_>],
     ) -> Result<(CampaignId, Vec<RunId>), StoreError> {
-        let json = serde_json::to_string(spec)
-            .map_err(|e| invalid("spec", format!("does not serialize: {e}")))?;
+        let json = serde_json::to_string(campaign.spec)?;
         self.require_reserve()?;
         let mut tx = self.begin_write().await?;
         let id = sqlx::query_scalar::<_, i64>(sqlf!(
             "INSERT INTO campaigns (name, preset, spec, seed, created_at) \
              VALUES (?1, ?2, ?3, ?4, {NOW}) RETURNING id"
         ))
-        .bind(&spec.name)
-        .bind(preset)
+        .bind(campaign.name)
+        .bind(campaign.preset)
         .bind(json)
-        .bind(spec.seed as i64)
+        .bind(campaign.seed as i64)
         .fetch_one(&mut *tx)
         .await?;
         let mut ids = Vec::with_capacity(runs.len());
@@ -339,7 +330,7 @@ impl Store {
     }
 
     /// The criteria verdicts of a run, in the spec's order.
-    pub async fn run_verdicts(&self, id: RunId) -> Result<Vec<Verdict>, StoreError> {
+    pub async fn run_verdicts(&self, id: RunId) -> Result<Vec<VerdictRecord>, StoreError> {
         self.require_run(id).await?;
         #[allow(clippy::type_complexity)]
         let rows: Vec<(
@@ -359,10 +350,8 @@ impl Store {
         .await?;
         rows.into_iter()
             .map(|(metric, op, limit, value, passed, window, message)| {
-                let op: Op = serde_json::from_value(Value::String(op))?;
-                let window: Option<Window> =
-                    window.map(|w| serde_json::from_str(&w)).transpose()?;
-                Ok(Verdict {
+                let window: Option<Value> = window.map(|w| serde_json::from_str(&w)).transpose()?;
+                Ok(VerdictRecord {
                     metric,
                     op,
                     limit,
@@ -430,19 +419,6 @@ impl Store {
     }
 }
 
-/// Every measured scalar of a run: [`RunMetrics::NAMES`] then [`TimingMetrics::NAMES`].
-pub fn metric_values(metrics: &RunMetrics, timing: &TimingMetrics) -> Vec<(&'static str, f64)> {
-    RunMetrics::NAMES
-        .iter()
-        .filter_map(|&n| metrics.get(n).map(|v| (n, v)))
-        .chain(
-            TimingMetrics::NAMES
-                .iter()
-                .filter_map(|&n| timing.get(n).map(|v| (n, v))),
-        )
-        .collect()
-}
-
 struct EncodedChunk {
     channel: &'static str,
     index: usize,
@@ -460,8 +436,7 @@ async fn insert_run(
     run: &NewRun<'_>,
 ) -> Result<RunId, StoreError> {
     let values = serde_json::to_string(run.sweep_values)?;
-    let spec = serde_json::to_string(run.run_spec)
-        .map_err(|e| invalid("run_spec", format!("does not serialize: {e}")))?;
+    let spec = serde_json::to_string(run.run_spec)?;
     let result = sqlx::query_scalar::<_, i64>(
         "INSERT INTO runs (campaign_id, ordinal, label, sweep_values, run_spec, seed, link) \
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7) RETURNING id",

@@ -3,97 +3,49 @@
 use super::*;
 
 impl Store {
-    /// Stores a run's result in one transaction: the run row (status `completed` or
-    /// `link_lost` per [`RunEnd`], verdict, firmware, JSON documents), one `run_metrics` row per
-    /// measured scalar, the verdict rows and the series chunks. Only a queued or running run
+    /// Stores a run's end in one transaction: the run row (status, verdict, firmware, JSON
+    /// documents), one `run_metrics` row per metric value and the verdict rows. Its series
+    /// went in before, chunk by chunk ([`Store::append_chunk`]). Only a queued or running run
     /// can finish: a stored result is never rewritten (Invalid).
-    pub async fn finish_run(&self, id: RunId, result: &RunResult) -> Result<(), StoreError> {
-        let status = match result.end {
-            RunEnd::Completed => RunStatus::Completed,
-            RunEnd::LinkLost { .. } => RunStatus::LinkLost,
-            RunEnd::Interrupted { .. } => RunStatus::Interrupted,
-        };
-        let error = match &result.end {
-            RunEnd::Completed => None,
-            RunEnd::LinkLost { message, .. } => Some(message.as_str()),
-            RunEnd::Interrupted { reason, .. } => Some(reason.as_str()),
-        };
-        let series = &result.series;
-        let t = series.channel("t").unwrap_or(&[]);
-        // Windowed reads bisect `t`: it must be finite and never decrease.
-        let bad_t = t
-            .iter()
-            .position(|x| !x.is_finite())
-            .or_else(|| t.windows(2).position(|w| w[1] < w[0]).map(|k| k + 1));
-        if let Some(k) = bad_t {
+    pub async fn finish_run(&self, id: RunId, record: &RunRecord) -> Result<(), StoreError> {
+        let status = record.status;
+        if !matches!(
+            status,
+            RunStatus::Completed | RunStatus::LinkLost | RunStatus::Interrupted
+        ) {
             return Err(invalid(
-                "series.t",
-                format!("t must be finite and non-decreasing (sample {k})"),
+                "status",
+                format!(
+                    "a run with a result ends completed, link_lost or interrupted, not {status}"
+                ),
             ));
         }
-        // Encode before taking the write lock: the transaction holds it for the inserts only.
-        // Chunks stored while the run ran are not written again: only the others (normally the
-        // last, partial one) are encoded.
-        let skip = self.stored_chunks(id).await?;
-        let missing: Vec<usize> = (0..series.len().div_ceil(CHUNK_SAMPLES))
-            .filter(|i| !skip.contains(i))
-            .collect();
-        // The chunks are encoded where they lie in `result`, which this borrows, so the work
-        // stays on this thread (and one scoped helper) instead of going to the blocking pool;
-        // `block_in_place` hands this worker's other tasks to the other workers meanwhile. A
-        // current-thread runtime (tests, one-off tools) just waits the few ms.
-        let multi_thread = tokio::runtime::Handle::try_current()
-            .is_ok_and(|h| h.runtime_flavor() == tokio::runtime::RuntimeFlavor::MultiThread);
-        let chunks = if multi_thread {
-            tokio::task::block_in_place(|| encode_in_place(series, &missing))
-        } else {
-            encode_in_place(series, &missing)
-        }?;
-
         let mut tx = self.begin_write().await?;
         let done = sqlx::query(sqlf!(
             "UPDATE runs SET status = ?2, verdict = ?3, \"end\" = ?4, link = ?5, \
                firmware_name = ?6, firmware_version = ?7, firmware_capabilities = ?8, \
-               protocol_version = ?9, metrics = ?10, timing = ?11, realtime = ?12, faults = ?13, \
+               protocol_version = ?9, metrics = ?10, timing = ?11, realtime = ?12, dut_reports = ?13, \
                error = ?14, invalid = ?15, budget = ?16, host = ?17, \
                started_at = coalesce(started_at, {NOW}), finished_at = {NOW} \
              WHERE id = ?1 AND status IN ('queued', 'running')"
         ))
         .bind(id)
         .bind(status.as_str())
-        .bind(if result.passed { "pass" } else { "fail" })
-        .bind(serde_json::to_string(&result.end)?)
-        .bind(&result.link)
-        .bind(&result.firmware.name)
-        .bind(&result.firmware.version)
-        .bind(i64::from(result.firmware.capabilities))
-        .bind(i64::from(result.firmware.protocol_version))
-        .bind(serde_json::to_string(&result.metrics)?)
-        .bind(serde_json::to_string(&result.timing)?)
-        .bind(
-            result
-                .realtime
-                .as_ref()
-                .map(serde_json::to_string)
-                .transpose()?,
-        )
-        .bind(serde_json::to_string(&result.faults)?)
-        .bind(error)
-        .bind(result.invalid.as_deref())
-        .bind(
-            result
-                .budget
-                .as_ref()
-                .map(serde_json::to_string)
-                .transpose()?,
-        )
-        .bind(
-            result
-                .host
-                .as_ref()
-                .map(serde_json::to_string)
-                .transpose()?,
-        )
+        .bind(if record.passed { "pass" } else { "fail" })
+        .bind(serde_json::to_string(&record.end)?)
+        .bind(&record.link)
+        .bind(&record.firmware.name)
+        .bind(&record.firmware.version)
+        .bind(i64::from(record.firmware.capabilities))
+        .bind(i64::from(record.firmware.protocol_version))
+        .bind(serde_json::to_string(&record.metrics)?)
+        .bind(serde_json::to_string(&record.timing)?)
+        .bind(json_text(&record.realtime)?)
+        .bind(serde_json::to_string(&record.dut_reports)?)
+        .bind(record.error.as_deref())
+        .bind(record.invalid.as_deref())
+        .bind(json_text(&record.budget)?)
+        .bind(json_text(&record.host)?)
         .execute(&mut *tx)
         .await?;
         if done.rows_affected() != 1 {
@@ -103,24 +55,24 @@ impl Store {
 
         // One statement each for the metrics and the verdicts (see `series::insert_chunks` for
         // why round trips count here).
-        let metrics = metric_values(&result.metrics, &result.timing);
+        let metrics = &record.metric_values;
         if !metrics.is_empty() {
             sqlx::QueryBuilder::<sqlx::Sqlite>::new(
                 "INSERT INTO run_metrics (run_id, name, value) ",
             )
-            .push_values(&metrics, |mut row, (name, value)| {
-                row.push_bind(id).push_bind(*name).push_bind(*value);
+            .push_values(metrics, |mut row, (name, value)| {
+                row.push_bind(id).push_bind(name.as_str()).push_bind(*value);
             })
             .build()
             .execute(&mut *tx)
             .await?;
         }
-        let windows = result
-            .criteria
+        let windows = record
+            .verdicts
             .iter()
             .map(|v| v.window.as_ref().map(serde_json::to_string).transpose())
             .collect::<Result<Vec<_>, _>>()?;
-        let verdicts: Vec<_> = result.criteria.iter().zip(windows).enumerate().collect();
+        let verdicts: Vec<_> = record.verdicts.iter().zip(windows).enumerate().collect();
         // A spec may hold any number of criteria: batches stay far below SQLite's 32766
         // parameters.
         for batch in verdicts.chunks(series::ROWS_PER_INSERT) {
@@ -132,7 +84,7 @@ impl Store {
                 row.push_bind(id)
                     .push_bind(*idx as i64)
                     .push_bind(v.metric.as_str())
-                    .push_bind(v.op.symbol())
+                    .push_bind(v.op.as_str())
                     .push_bind(v.limit)
                     .push_bind(v.value)
                     .push_bind(v.passed)
@@ -143,7 +95,6 @@ impl Store {
             .execute(&mut *tx)
             .await?;
         }
-        series::insert_chunks(&mut tx, id, &chunks).await?;
         tx.commit().await?;
         self.checkpoint_in_background();
         Ok(())
@@ -166,4 +117,9 @@ impl Store {
         self.transition_checked(id, done.rows_affected(), RunStatus::Error)
             .await
     }
+}
+
+/// An optional JSON document as column text.
+fn json_text(value: &Option<Value>) -> Result<Option<String>, StoreError> {
+    Ok(value.as_ref().map(serde_json::to_string).transpose()?)
 }

@@ -32,25 +32,19 @@ impl Store {
         from_s: Option<f64>,
         to_s: Option<f64>,
     ) -> Result<BTreeMap<String, Vec<Vec<f64>>>, StoreError> {
+        self.require_run(run_id).await?;
+        let stored;
         let wanted: Vec<&str> = if channels.is_empty() {
-            CHANNELS.to_vec()
+            stored = self.stored_channels(run_id).await?;
+            stored.iter().map(String::as_str).collect()
         } else {
             channels.to_vec()
         };
-        for c in &wanted {
-            if !CHANNELS.contains(c) {
-                return Err(invalid(
-                    "channels",
-                    format!("unknown channel {c:?} (known: {})", CHANNELS.join(", ")),
-                ));
-            }
-        }
         for (field, v) in [("from", from_s), ("to", to_s)] {
             if v.is_some_and(|v| !v.is_finite()) {
                 return Err(invalid(field, "must be a finite number of seconds"));
             }
         }
-        self.require_run(run_id).await?;
         let windowed = from_s.is_some() || to_s.is_some();
         let lo = from_s.unwrap_or(f64::NEG_INFINITY);
         let hi = to_s.unwrap_or(f64::INFINITY);
@@ -61,8 +55,8 @@ impl Store {
         }
         // The chunks overlapping [lo, hi), always including `t` to cut them exactly.
         let mut fetch: Vec<&str> = wanted.clone();
-        if windowed && !fetch.contains(&"t") {
-            fetch.push("t");
+        if windowed && !fetch.contains(&TIME_CHANNEL) {
+            fetch.push(TIME_CHANNEL);
         }
         let placeholders = (0..fetch.len())
             .map(|i| format!("?{}", i + 4))
@@ -93,7 +87,18 @@ impl Store {
             decoded.entry(channel).or_default().push((index, values));
         }
         // Per chunk, the sample range inside the window (from `t`).
-        let ranges: BTreeMap<i64, (usize, usize)> = match decoded.get("t") {
+        // A channel with no chunk here, in a run that has chunks, but none of that name, is no
+        // channel of the run (a typo). Asked only on a miss: a hit costs no extra query.
+        if let Some(c) = wanted.iter().find(|c| !decoded.contains_key(**c)) {
+            let stored = self.stored_channels(run_id).await?;
+            if !stored.is_empty() && !stored.iter().any(|s| s == c) {
+                return Err(invalid(
+                    "channels",
+                    format!("unknown channel {c:?} (known: {})", stored.join(", ")),
+                ));
+            }
+        }
+        let ranges: BTreeMap<i64, (usize, usize)> = match decoded.get(TIME_CHANNEL) {
             Some(t_chunks) if windowed => t_chunks
                 .iter()
                 .map(|(i, t)| {
@@ -127,20 +132,39 @@ impl Store {
         Ok(out)
     }
 
-    /// Stores a chunk recorded while the run is running, so a crash or a shutdown keeps the
-    /// data so far. Ignored (Ok) once the run has ended: its result already holds the chunk.
-    /// Shared, not taken: the caller recycles the chunk's buffers once this returns.
+    /// Stores a chunk of a run that is running, so a crash or a shutdown keeps the data so far.
+    /// Ignored (Ok) once the run has ended. Shared, not taken: the caller recycles the chunk's
+    /// buffers once this returns. A chunk stored already is not written again, so a retry
+    /// after a failure that did commit is harmless.
     pub async fn append_chunk(
         &self,
         run_id: RunId,
-        chunk: std::sync::Arc<SeriesChunk>,
+        chunk: std::sync::Arc<ChunkRecord>,
     ) -> Result<(), StoreError> {
-        if chunk.columns.len() != CHANNELS.len() || chunk.is_empty() {
-            return Err(invalid("chunk", "a chunk holds every channel, non-empty"));
+        self.append_chunks(run_id, vec![chunk]).await
+    }
+
+    /// [`append_chunk`](Self::append_chunk) for several chunks, in one transaction (a writer
+    /// that fell behind catches up with one commit, not one per chunk).
+    pub async fn append_chunks(
+        &self,
+        run_id: RunId,
+        chunks: Vec<std::sync::Arc<ChunkRecord>>,
+    ) -> Result<(), StoreError> {
+        for chunk in &chunks {
+            check_chunk(chunk)?;
         }
-        let chunks = tokio::task::spawn_blocking(move || encode_chunk(&chunk))
-            .await
-            .map_err(|e| StoreError::Corrupt(format!("series encoder panicked: {e}")))?;
+        // Encoding is CPU work: off the async workers, on every core.
+        let mut encoded = Vec::new();
+        for part in parallel::on_every_core(chunks, |part| {
+            part.iter()
+                .flat_map(|c| encode_chunk(c))
+                .collect::<Vec<_>>()
+        })
+        .await?
+        {
+            encoded.extend(part);
+        }
         let mut tx = self.begin_write().await?;
         let running: Option<i64> =
             sqlx::query_scalar("SELECT id FROM runs WHERE id = ?1 AND status = 'running'")
@@ -148,20 +172,20 @@ impl Store {
                 .fetch_optional(&mut *tx)
                 .await?;
         if running.is_some() {
-            insert_chunks(&mut tx, run_id, &chunks).await?;
+            insert_chunks(&mut tx, run_id, &encoded).await?;
         }
         tx.commit().await?;
         Ok(())
     }
 
-    /// Chunk indexes of a run already stored (all channels of a chunk go in one transaction).
-    pub(super) async fn stored_chunks(&self, run_id: RunId) -> Result<BTreeSet<usize>, StoreError> {
-        let rows: Vec<i64> =
-            sqlx::query_scalar("SELECT DISTINCT chunk_index FROM series_chunks WHERE run_id = ?1")
+    /// The channels stored for a run, by name.
+    async fn stored_channels(&self, run_id: RunId) -> Result<Vec<String>, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT DISTINCT channel FROM series_chunks WHERE run_id = ?1")
                 .bind(run_id)
                 .fetch_all(&self.reader)
-                .await?;
-        Ok(rows.into_iter().map(|i| i as usize).collect())
+                .await?,
+        )
     }
 
     /// Total bytes of stored series BLOBs of a run (what the chunks cost on disk, before page
@@ -189,59 +213,54 @@ fn decode_rows(rows: Vec<ChunkRow>) -> Result<Vec<(String, i64, Vec<f64>)>, Stor
         .collect()
 }
 
-/// Encodes chunks `indices` of `series` where they lie, every channel, without copying them
-/// out (a whole run is 5.76 MB: copying it was a fifth of persisting it): half on the calling
-/// thread, half on a scoped one.
-pub(super) fn encode_in_place(
-    series: &crate::rig::series::Series,
-    indices: &[usize],
-) -> Result<Vec<EncodedChunk>, StoreError> {
-    let columns: Vec<&[f64]> = CHANNELS
-        .iter()
-        .map(|c| series.channel(c).unwrap_or(&[]))
-        .collect();
-    fn chunk_of(column: &[f64], first: usize) -> &[f64] {
-        let end = (first + CHUNK_SAMPLES).min(column.len());
-        &column[first.min(end)..end]
+/// Refuses a chunk the store could not read back: columns of unequal length, a name missing
+/// or twice, no time channel, or times that are not finite and non-decreasing (windowed reads
+/// bisect them).
+fn check_chunk(chunk: &ChunkRecord) -> Result<(), StoreError> {
+    let n = chunk.len();
+    let shape_ok = n > 0
+        && chunk.columns.len() == chunk.channels.len()
+        && chunk.columns.iter().all(|c| c.len() == n)
+        && chunk
+            .channels
+            .iter()
+            .enumerate()
+            .all(|(i, c)| !c.is_empty() && !chunk.channels[..i].contains(c));
+    if !shape_ok {
+        return Err(invalid(
+            "chunk",
+            "a chunk holds named, distinct, non-empty columns of one length",
+        ));
     }
-    let encode = |part: &[usize]| -> Vec<EncodedChunk> {
-        let mut out = Vec::with_capacity(part.len() * CHANNELS.len());
-        for &index in part {
-            let first = index * CHUNK_SAMPLES;
-            let t = chunk_of(columns[0], first);
-            for (channel, column) in CHANNELS.iter().zip(&columns) {
-                // Every column of a Series has t's length; `min` only keeps this panic-free.
-                let values = chunk_of(column, first);
-                let values = &values[..values.len().min(t.len())];
-                if !values.is_empty() {
-                    out.push(encode_one(channel, index, first, values, t));
-                }
-            }
-        }
-        out
+    let Some(t) = chunk.time() else {
+        return Err(invalid(
+            "chunk",
+            format!("a chunk needs the time channel `{TIME_CHANNEL}`"),
+        ));
     };
-    let (theirs, mine) = indices.split_at(indices.len() / 2);
-    if theirs.is_empty() {
-        return Ok(encode(mine));
+    let bad_t = t
+        .iter()
+        .position(|x| !x.is_finite())
+        .or_else(|| t.windows(2).position(|w| w[1] < w[0]).map(|k| k + 1));
+    if let Some(k) = bad_t {
+        return Err(invalid(
+            "series.t",
+            format!(
+                "t must be finite and non-decreasing (sample {})",
+                chunk.first_sample + k
+            ),
+        ));
     }
-    std::thread::scope(|scope| {
-        let other = scope.spawn(|| encode(theirs));
-        let mine = encode(mine);
-        let mut out = other
-            .join()
-            .map_err(|_| StoreError::Corrupt("a series encoder thread panicked".into()))?;
-        out.extend(mine);
-        Ok(out)
-    })
+    Ok(())
 }
 
-/// Every channel of one chunk recorded during a run.
-pub(super) fn encode_chunk(chunk: &SeriesChunk) -> Vec<EncodedChunk> {
-    let t = &chunk.columns[0];
-    CHANNELS
+/// Every channel of one chunk.
+pub(super) fn encode_chunk(chunk: &ChunkRecord) -> Vec<EncodedChunk> {
+    let t = chunk.time().unwrap_or(&[]);
+    chunk
+        .channels
         .iter()
         .zip(&chunk.columns)
-        .filter(|(_, values)| !values.is_empty())
         .map(|(channel, values)| encode_one(channel, chunk.index, chunk.first_sample, values, t))
         .collect()
 }
@@ -296,6 +315,7 @@ pub(super) async fn insert_chunks(
                 .push_bind(c.encoding)
                 .push_bind(c.data.as_slice());
         });
+        insert.push(" ON CONFLICT DO NOTHING");
         insert.build().execute(&mut **tx).await?;
     }
     Ok(())

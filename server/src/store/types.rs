@@ -130,15 +130,24 @@ pub struct Page<T> {
 /// Largest page [`Store::list_campaigns`] serves.
 pub const MAX_PER_PAGE: u32 = 500;
 
-/// A run about to be planned: which scenario at which sweep point, and the exact single-run
-/// spec and seed that replay it.
+/// A submitted campaign: its name, seed and spec document as given.
+#[derive(Debug, Clone, Copy)]
+pub struct NewCampaign<'a> {
+    pub name: &'a str,
+    pub seed: u64,
+    pub preset: Option<&'a str>,
+    pub spec: &'a Value,
+}
+
+/// A planned run: which scenario at which sweep point, and the exact single-run spec and seed
+/// that replay it.
 #[derive(Debug, Clone, Copy)]
 pub struct NewRun<'a> {
     pub campaign_id: CampaignId,
     pub ordinal: u32,
     pub label: &'a str,
     pub sweep_values: &'a [(String, f64)],
-    pub run_spec: &'a CampaignSpec,
+    pub run_spec: &'a Value,
     pub seed: u64,
     pub link: &'a str,
 }
@@ -152,7 +161,7 @@ pub struct StoredFirmware {
     pub protocol_version: u8,
 }
 
-/// A run as stored; JSON columns parsed. `metrics`, `timing`, `realtime`, `faults`, `end` are
+/// A run as stored; JSON columns parsed. `metrics`, `timing`, `realtime`, `dut_reports`, `end` are
 /// `None` until the run finished with a result (`realtime` also for lockstep runs).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RunRow {
@@ -181,7 +190,8 @@ pub struct RunRow {
     pub metrics: Option<Value>,
     pub timing: Option<Value>,
     pub realtime: Option<Value>,
-    pub faults: Option<Value>,
+    /// The Fault frames the DUT sent, as `[t_s, "what"]` pairs.
+    pub dut_reports: Option<Value>,
     pub error: Option<String>,
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
@@ -260,7 +270,7 @@ pub(super) struct RunRaw {
     metrics: Option<String>,
     timing: Option<String>,
     realtime: Option<String>,
-    faults: Option<String>,
+    dut_reports: Option<String>,
     error: Option<String>,
     started_at: Option<String>,
     finished_at: Option<String>,
@@ -327,7 +337,7 @@ impl RunRaw {
             metrics: json_opt(self.metrics)?,
             timing: json_opt(self.timing)?,
             realtime: json_opt(self.realtime)?,
-            faults: json_opt(self.faults)?,
+            dut_reports: json_opt(self.dut_reports)?,
             error: self.error,
             started_at: self.started_at,
             finished_at: self.finished_at,

@@ -5,11 +5,13 @@
 //! speed-up.
 
 use super::{Figure, Options, Target};
-use crate::rig::campaign;
-use crate::rig::link::LinkKind;
-use crate::rig::sweep::{MonteCarloSpec, SweepSpec};
 use std::collections::BTreeMap;
 use std::time::Instant;
+use wiprig_rig::campaign;
+use wiprig_rig::link::{LinkKind, SerialDevices};
+use wiprig_rig::plan::{Limits, Plan};
+use wiprig_rig::sink::NoSink;
+use wiprig_rig::sweep::{MonteCarloSpec, SweepSpec};
 
 pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     let mut figures = Vec::new();
@@ -31,22 +33,28 @@ fn measure_link(opts: &Options, link: LinkKind) -> anyhow::Result<Vec<Figure>> {
             ranges: BTreeMap::from([("push_scale".to_string(), [0.8, 1.2])]),
         }),
     };
-    spec.validate()?;
+    let plan = Plan::build(spec, &Limits::default())?;
     let wall = |workers: usize| -> anyhow::Result<f64> {
         opts.say(format!(
             "sweep: {runs} runs, {link} link, on {workers} worker(s)"
         ));
         let start = Instant::now();
-        let results = campaign::run_campaign(&spec, workers, |_, _, _| {});
+        let results = campaign::run_all(
+            &plan,
+            workers,
+            &SerialDevices::Paths,
+            |_| NoSink,
+            |_, _, _, _| {},
+        );
         let s = start.elapsed().as_secs_f64();
         anyhow::ensure!(
             results.len() == runs as usize,
             "{} of {runs} runs came back",
             results.len()
         );
-        for (plan, r) in &results {
-            if let Err(e) = r {
-                anyhow::bail!("sweep run {}: {e}", plan.label);
+        for f in &results {
+            if let Err(e) = &f.result {
+                anyhow::bail!("sweep run {}: {e}", plan.runs[f.run].label);
             }
         }
         Ok(s)

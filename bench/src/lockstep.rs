@@ -3,12 +3,15 @@
 //! 60 s the run stands for): the ratio is the real-time factor.
 
 use super::{Figure, Options, Target, median};
-use crate::rig::campaign;
-use crate::rig::link::LinkKind;
-use crate::rig::lockstep::{self, RunResult};
-use crate::rig::spec::CampaignSpec;
 use anyhow::Context;
 use std::time::Instant;
+use wiprig_rig::campaign;
+use wiprig_rig::link::LinkKind;
+use wiprig_rig::link::SerialDevices;
+use wiprig_rig::lockstep::{self, RunResult};
+use wiprig_rig::series::Series;
+use wiprig_rig::sink::SeriesCollector;
+use wiprig_rig::spec::CampaignSpec;
 
 /// What item 1 measured; item 2 compares the peer with it.
 pub struct Lockstep {
@@ -21,30 +24,33 @@ pub struct Lockstep {
     pub result: RunResult,
 }
 
-/// Times one lockstep run of `spec` over a freshly opened `kind` link.
-pub fn time_run(spec: &CampaignSpec, kind: &LinkKind) -> anyhow::Result<(f64, RunResult)> {
-    let mut link = campaign::open_link(kind, spec.firmware_of(0))
+/// Times one lockstep run of `spec` over a freshly opened `kind` link, keeping its series.
+pub fn time_run(spec: &CampaignSpec, kind: &LinkKind) -> anyhow::Result<(f64, RunResult, Series)> {
+    let mut link = campaign::open_link(kind, spec.firmware_of(0), &SerialDevices::Paths)
         .with_context(|| format!("opening the {kind} link"))?;
+    let mut sink = SeriesCollector::default();
     let start = Instant::now();
-    let result = lockstep::run(spec, 0, link.as_mut()).context("lockstep run")?;
-    Ok((start.elapsed().as_secs_f64(), result))
+    let result = lockstep::run(spec, 0, link.as_mut(), &mut sink).context("lockstep run")?;
+    let wall = start.elapsed().as_secs_f64();
+    Ok((wall, result, sink.series()))
 }
 
 pub fn measure(opts: &Options) -> anyhow::Result<Lockstep> {
     let spec = super::paper_b_hfmc_on();
     let reps = if opts.quick { 3 } else { 9 };
-    let times = |kind: LinkKind| -> anyhow::Result<(f64, RunResult)> {
+    let times = |kind: LinkKind| -> anyhow::Result<(f64, RunResult, Series)> {
         let mut walls = Vec::with_capacity(reps);
         let mut last = None;
         for _ in 0..reps {
-            let (wall, result) = time_run(&spec, &kind)?;
+            let (wall, result, series) = time_run(&spec, &kind)?;
             walls.push(wall);
-            last = Some(result);
+            last = Some((result, series));
         }
-        Ok((median(walls), last.expect("reps > 0")))
+        let (result, series) = last.expect("reps > 0");
+        Ok((median(walls), result, series))
     };
-    let (in_process_s, result) = times(LinkKind::InProcess)?;
-    let (wire_s, wire) = times(LinkKind::Wire)?;
+    let (in_process_s, result, series) = times(LinkKind::InProcess)?;
+    let (wire_s, wire, _) = times(LinkKind::Wire)?;
     anyhow::ensure!(
         result.metrics.max_tilt_rad == wire.metrics.max_tilt_rad
             && result.metrics.final_phi_rad == wire.metrics.final_phi_rad,
@@ -55,7 +61,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Lockstep> {
     let duration_s = spec.scenarios[0].duration_s;
     Ok(Lockstep {
         duration_s,
-        steps: result.series.len(),
+        steps: series.len(),
         in_process_s,
         wire_s,
         result,

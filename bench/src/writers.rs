@@ -8,14 +8,13 @@
 
 use super::api::{PACE, READERS, Server, load};
 use super::store::{SERIES_QUERY, new_run};
-use super::{Figure, Options, Target, median, quantile};
-use crate::rig::lockstep::RunResult;
-use crate::rig::spec::CampaignSpec;
-use crate::rig::tap::SeriesChunk;
-use crate::store::{CHUNK_SAMPLES, Store, StoreOptions};
+use super::{Figure, Options, Recorded, Target, median, quantile};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+use wiprig_rig::sink::CHUNK_SAMPLES;
+use wiprig_rig::spec::CampaignSpec;
+use wiprig_server::store::{Store, StoreOptions};
 
 /// What one layout gave: run-end times (ms), refused writes, API latencies (ms).
 #[derive(Default)]
@@ -39,29 +38,27 @@ impl Outcome {
 async fn campaign(
     store: Store,
     spec: CampaignSpec,
-    result: Arc<RunResult>,
+    run: Arc<Recorded>,
     runs: usize,
 ) -> anyhow::Result<(Vec<f64>, usize, usize)> {
     let (mut persist_ms, mut refused, mut writes) = (Vec::new(), 0, 0);
-    let n = result.series.len();
+    let full = run
+        .chunks
+        .iter()
+        .filter(|c| c.len() == CHUNK_SAMPLES)
+        .count();
     for _ in 0..runs {
         let id = new_run(&store, &spec).await?;
-        for index in 0..n / CHUNK_SAMPLES {
-            let first = index * CHUNK_SAMPLES;
-            let chunk = SeriesChunk {
-                index,
-                first_sample: first,
-                columns: result.series.copy_range(first, CHUNK_SAMPLES),
-            };
+        for chunk in &run.chunks[..full] {
             writes += 1;
-            // The runner logs a refused chunk and stores it with the result: count it.
-            if store.append_chunk(id, Arc::new(chunk)).await.is_err() {
+            // The runner retries a refused chunk until it is stored: count it.
+            if store.append_chunk(id, chunk.clone()).await.is_err() {
                 refused += 1;
             }
         }
         let start = Instant::now();
         writes += 1;
-        match store.finish_run(id, &result).await {
+        match run.persist(&store, id, full).await {
             Ok(()) => persist_ms.push(start.elapsed().as_secs_f64() * 1e3),
             Err(_) => refused += 1,
         }
@@ -73,14 +70,14 @@ async fn measure_layout(
     options: StoreOptions,
     tag: &str,
     spec: &CampaignSpec,
-    result: &Arc<RunResult>,
+    result: &Arc<Recorded>,
     runs: usize,
 ) -> anyhow::Result<Outcome> {
     let db = super::scratch_path(tag);
     super::remove_db(&db);
     let store = Store::open_with(&db.to_string_lossy(), options).await?;
     let read = new_run(&store, spec).await?;
-    store.finish_run(read, result).await?;
+    result.persist(&store, read, 0).await?;
     let server = Server::start(store.clone(), 2).await?;
     let done = Arc::new(AtomicBool::new(false));
     let path = format!("/api/runs/{read}/series?{SERIES_QUERY}");
@@ -105,9 +102,9 @@ async fn measure_layout(
 pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     let runs = if opts.quick { 4 } else { 24 };
     let mut spec = super::paper_b_hfmc_on();
-    spec.link = crate::rig::link::LinkKind::Wire;
-    let (_, result) = super::lockstep::time_run(&spec, &spec.link.clone())?;
-    let result = Arc::new(result);
+    spec.link = wiprig_rig::link::LinkKind::Wire;
+    let (_, result, series) = super::lockstep::time_run(&spec, &spec.link.clone())?;
+    let result = Arc::new(Recorded::of(&result, &series)?);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

@@ -9,14 +9,14 @@
 use super::http::Conn;
 use super::store::SERIES_QUERY;
 use super::{Figure, Options, Target, quantile};
-use crate::api::{self, AppState};
-use crate::config::ServerConfig;
-use crate::store::{RunId, RunStatus, Store};
 use anyhow::Context;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use wiprig_server::api::{self, AppState};
+use wiprig_server::config::ServerConfig;
+use wiprig_server::store::{RunId, RunStatus, Store};
 
 pub(super) const READERS: usize = 200;
 pub(super) const PACE: Duration = Duration::from_secs(1);
@@ -180,8 +180,9 @@ async fn loaded_run(
 pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     let (idle_s, run_s) = if opts.quick { (2.0, 5.0) } else { (5.0, 20.0) };
     let mut spec = super::paper_b_hfmc_on();
-    spec.link = crate::rig::link::LinkKind::Wire;
-    let (_, result) = super::lockstep::time_run(&spec, &spec.link.clone())?;
+    spec.link = wiprig_rig::link::LinkKind::Wire;
+    let (_, result, series) = super::lockstep::time_run(&spec, &spec.link.clone())?;
+    let recorded = super::Recorded::of(&result, &series)?;
     let db = super::scratch_path("api");
     super::remove_db(&db);
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -191,7 +192,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     let out = runtime.block_on(async {
         let store = Store::open(&db.to_string_lossy()).await?;
         let id = super::store::new_run(&store, &spec).await?;
-        store.finish_run(id, &result).await?;
+        recorded.persist(&store, id, 0).await?;
         let server = Server::start(store.clone(), 2).await?;
         let path = format!("/api/runs/{id}/series?{SERIES_QUERY}");
         let mut figures = Vec::new();

@@ -71,7 +71,7 @@ fn open_pty() -> std::io::Result<(OwnedFd, OwnedFd)> {
 
 /// The slave side: echoes until `stop`, waking at least every millisecond to look at it.
 fn echo(slave: OwnedFd, stop: Arc<AtomicBool>) {
-    crate::rig::os::fifo_and_pin(0, crate::rig::os::RT_PRIORITY - 1, Some(0));
+    wiprig_rig::os::fifo_and_pin(0, wiprig_rig::os::RT_PRIORITY - 1, Some(0));
     let fd = slave.as_raw_fd();
     let mut buf = [0u8; 256];
     while !stop.load(Ordering::Relaxed) {
@@ -110,11 +110,11 @@ pub fn measure(rate_hz: u32, duration: Duration) -> std::io::Result<EchoTimes> {
         std::thread::spawn(move || echo(slave, stop))
     };
     let period = Duration::from_secs_f64(1.0 / f64::from(rate_hz));
-    let cpu = crate::rig::os::loop_cpu();
+    let cpu = wiprig_rig::os::loop_cpu();
     let times = std::thread::spawn(move || {
-        let claim = crate::rig::os::claim_realtime(cpu, true, period);
+        let claim = wiprig_rig::os::claim_realtime(cpu, true, period);
         let times = ping(master.as_raw_fd(), period, duration);
-        crate::rig::os::release_realtime(claim);
+        wiprig_rig::os::release_realtime(claim);
         drop(master);
         times
     })
@@ -129,7 +129,7 @@ pub fn measure(rate_hz: u32, duration: Duration) -> std::io::Result<EchoTimes> {
 /// `duration` worth of periods, minus those a slow echo overran.
 fn ping(fd: libc::c_int, period: Duration, duration: Duration) -> EchoTimes {
     let frame = [0x55u8; FRAME_OCTETS];
-    let spin = crate::rig::realtime::spin_window(period);
+    let spin = wiprig_rig::realtime::spin_window(period);
     let mut rtt_us = Vec::with_capacity((duration.as_secs_f64() / period.as_secs_f64()) as usize);
     let mut lost = 0u64;
     let mut buf = [0u8; 256];

@@ -1,20 +1,21 @@
-//! Item 4: the store. Persist one 60 s full-rate run (12 channels, `Store::finish_run`), fetch a
+//! Item 4: the store. Persist one 60 s full-rate run (12 channels: every chunk, then the run's
+//! end, as the runner does when none went in during the run), fetch a
 //! 2000-point 6-channel decimated series through the API (`GET /api/runs/{id}/series`), bytes
 //! per run. The baseline is the codec the store used before issue 8 (raw, deflate and
 //! xor+shuffle+deflate all tried, the smallest kept, one channel after the other), measured on the
 //! same series: its encode plus the same inserts, its bytes, and the same fetch of a run whose
 //! chunks were stored that way.
 
-use super::{Figure, Options, Target, median};
-use crate::rig::lockstep::RunResult;
-use crate::rig::series::CHANNELS;
-use crate::rig::spec::CampaignSpec;
-use crate::store::{NewRun, RunId, Store};
+use super::{Figure, Options, Recorded, Target, median};
 use anyhow::Context;
 use flate2::Compression;
 use flate2::write::DeflateEncoder;
 use std::io::Write;
 use std::time::Instant;
+use wiprig_rig::series::{CHANNELS, Series};
+use wiprig_rig::sink::CHUNK_SAMPLES;
+use wiprig_rig::spec::CampaignSpec;
+use wiprig_server::store::{NewCampaign, NewRun, RunId, Store};
 
 /// The fetch item 4 times (and item 5 loads): 6 channels, 2000 points each.
 pub const SERIES_QUERY: &str =
@@ -42,17 +43,25 @@ fn legacy_encode(values: &[f64]) -> (&'static str, Vec<u8>) {
     let xor = deflate(&shuffled);
     let plain = deflate(&raw);
     if xor.len() <= plain.len() && xor.len() < raw.len() {
-        (crate::store::XOR_SHUFFLE_DEFLATE, xor)
+        (wiprig_server::store::XOR_SHUFFLE_DEFLATE, xor)
     } else if plain.len() < raw.len() {
-        (crate::store::DEFLATE, plain)
+        (wiprig_server::store::DEFLATE, plain)
     } else {
-        (crate::store::RAW, raw)
+        (wiprig_server::store::RAW, raw)
     }
 }
 
 /// Stores a fresh campaign with one run of `spec`, marked running; its id.
 pub async fn new_run(store: &Store, spec: &CampaignSpec) -> anyhow::Result<RunId> {
-    let campaign = store.create_campaign(spec, None).await?;
+    let document = serde_json::to_value(spec)?;
+    let campaign = store
+        .create_campaign(&NewCampaign {
+            name: &spec.name,
+            seed: spec.seed,
+            preset: None,
+            spec: &document,
+        })
+        .await?;
     let link = spec.link.to_string();
     let run = store
         .create_run(NewRun {
@@ -60,7 +69,7 @@ pub async fn new_run(store: &Store, spec: &CampaignSpec) -> anyhow::Result<RunId
             ordinal: 0,
             label: &spec.scenarios[0].name,
             sweep_values: &[],
-            run_spec: spec,
+            run_spec: &document,
             seed: spec.seed,
             link: &link,
         })
@@ -69,12 +78,11 @@ pub async fn new_run(store: &Store, spec: &CampaignSpec) -> anyhow::Result<RunId
     Ok(run)
 }
 
-/// Replaces run `id`'s chunks with the legacy encoding of `result`'s series, in one
-/// transaction; the wall time of encode plus inserts and the bytes.
-async fn store_legacy(store: &Store, id: RunId, result: &RunResult) -> anyhow::Result<(f64, u64)> {
+/// Replaces run `id`'s chunks with the legacy encoding of `series`, in one transaction; the
+/// wall time of encode plus inserts and the bytes.
+async fn store_legacy(store: &Store, id: RunId, series: &Series) -> anyhow::Result<(f64, u64)> {
     let start = Instant::now();
-    let series = &result.series;
-    let chunk = crate::store::CHUNK_SAMPLES;
+    let chunk = CHUNK_SAMPLES;
     let t = series.channel("t").context("no t")?;
     let mut rows = Vec::new();
     for channel in CHANNELS {
@@ -138,8 +146,9 @@ async fn time_fetch(addr: std::net::SocketAddr, path: &str, reps: usize) -> anyh
 
 pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     let mut spec = super::paper_b_hfmc_on();
-    spec.link = crate::rig::link::LinkKind::Wire;
-    let (_, result) = super::lockstep::time_run(&spec, &spec.link.clone())?;
+    spec.link = wiprig_rig::link::LinkKind::Wire;
+    let (_, result, series) = super::lockstep::time_run(&spec, &spec.link.clone())?;
+    let recorded = Recorded::of(&result, &series)?;
     let reps = if opts.quick { 3 } else { 9 };
     let path = super::scratch_path("store");
     super::remove_db(&path);
@@ -155,7 +164,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         for _ in 0..reps {
             let id = new_run(&store, &spec).await?;
             let start = Instant::now();
-            store.finish_run(id, &result).await?;
+            recorded.persist(&store, id, 0).await?;
             persist_ms.push(start.elapsed().as_secs_f64() * 1e3);
             // The WAL checkpoint that follows runs in the background, off the run-end path;
             // its time is reported beside, and each persist starts from a settled WAL.
@@ -169,28 +178,22 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         // What the server does: the runner stores each full chunk while the run runs, so the
         // run's end only writes the last, partial chunk and the summary rows.
         let mut streamed_ms = Vec::with_capacity(reps);
-        let n = result.series.len();
+        let full = series.len() / CHUNK_SAMPLES;
         for _ in 0..reps {
             let sid = new_run(&store, &spec).await?;
-            for index in 0..n / crate::store::CHUNK_SAMPLES {
-                let first = index * crate::store::CHUNK_SAMPLES;
-                let chunk = crate::rig::tap::SeriesChunk {
-                    index,
-                    first_sample: first,
-                    columns: result.series.copy_range(first, crate::store::CHUNK_SAMPLES),
-                };
-                store.append_chunk(sid, std::sync::Arc::new(chunk)).await?;
+            for chunk in &recorded.chunks[..full] {
+                store.append_chunk(sid, chunk.clone()).await?;
             }
             let start = Instant::now();
-            store.finish_run(sid, &result).await?;
+            recorded.persist(&store, sid, full).await?;
             streamed_ms.push(start.elapsed().as_secs_f64() * 1e3);
         }
         let legacy_id = new_run(&store, &spec).await?;
-        store.finish_run(legacy_id, &result).await?;
+        recorded.persist(&store, legacy_id, 0).await?;
         let mut legacy_ms = Vec::with_capacity(reps);
         let mut legacy_bytes = 0;
         for _ in 0..reps.min(3) {
-            let (s, b) = store_legacy(&store, legacy_id, &result).await?;
+            let (s, b) = store_legacy(&store, legacy_id, &series).await?;
             legacy_ms.push(s * 1e3);
             legacy_bytes = b;
         }
@@ -236,13 +239,13 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         legacy_fetch_ms,
     ) = out?;
     let mb = |b: u64| b as f64 / 1e6;
-    let samples = result.series.len();
+    let samples = series.len();
     Ok(vec![
         Figure::new(4, "persist one 60 s run (12 channels)", persist_ms, "ms")
             .vs_faster("old codec: encode + inserts, ms", legacy_ms)
             .target(Target::AtMost(20.0))
             .note(format!(
-                "Store::finish_run, {samples} samples x 12 channels ({:.2} MB raw), SQLite WAL on {}; \
+                "Store::append_chunks (every chunk, one transaction) then Store::finish_run, {samples} samples x 12 channels ({:.2} MB raw), SQLite WAL on {}; \
                  then a background WAL checkpoint of {checkpoint_ms:.1} ms (median), off the \
                  run-end path",
                 mb(samples as u64 * 96),
@@ -251,7 +254,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         Figure::new(4, "run end as the server stores it (chunks streamed)", streamed_ms, "ms")
             .vs_faster("whole run at once, ms", persist_ms)
             .target(Target::AtMost(20.0))
-            .note("Store::finish_run after the run's 7 full chunks went in during the run (Store::append_chunk): the last partial chunk, metrics and verdicts"),
+            .note("after the run's 7 full chunks went in during the run (Store::append_chunk): the last partial chunk (Store::append_chunks), then Store::finish_run: row, metrics and verdicts"),
         Figure::new(4, "fetch 2000 points x 6 channels, cold", fetch_ms, "ms")
             .vs_faster("old codec, ms", legacy_fetch_ms)
             .target(Target::AtMost(10.0))

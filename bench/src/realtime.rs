@@ -5,18 +5,20 @@
 //! which is what the OS gives any loop on this machine.
 
 use super::{Figure, Options, Target, quantile};
-use crate::rig::campaign;
+use wiprig_rig::campaign;
 // The bare timer and the steal reading are `wiprig check-host`'s (`rig::host`): one
 // implementation, so this baseline and the host check measure the same thing. The PTY echo
 // waits for its deadlines the same way.
-pub(super) use crate::rig::host::sleep_then_spin;
-use crate::rig::host::{bare_timer, steal_ms};
-use crate::rig::link::LinkKind;
-use crate::rig::metrics::TimingMetrics;
-use crate::rig::os::loop_cpu;
-use crate::rig::spec::{CampaignSpec, TimingMode};
 use anyhow::Context;
 use std::time::Duration;
+pub(super) use wiprig_rig::host::sleep_then_spin;
+use wiprig_rig::host::{bare_timer, steal_ms};
+use wiprig_rig::link::{LinkKind, SerialDevices};
+use wiprig_rig::metrics::TimingMetrics;
+use wiprig_rig::os::loop_cpu;
+use wiprig_rig::plan::{Limits, Plan};
+use wiprig_rig::sink::NoSink;
+use wiprig_rig::spec::{CampaignSpec, TimingMode};
 
 /// The bench campaign as a real-time pty run at `rate_hz` for `duration_s`.
 pub fn realtime_spec(rate_hz: u32, duration_s: f64) -> CampaignSpec {
@@ -37,7 +39,8 @@ pub fn run_pty(
 ) -> anyhow::Result<(TimingMetrics, String)> {
     let mut spec = realtime_spec(rate_hz, duration_s);
     spec.timing.idle_poll = idle_poll;
-    let result = campaign::run_scenario(&spec, 0)
+    let plan = Plan::build(spec, &Limits::default())?;
+    let result = campaign::run(&plan.runs[0], &SerialDevices::Paths, &mut NoSink)
         .with_context(|| format!("real-time pty run at {rate_hz} Hz"))?;
     let setup = result.realtime.map_or("?".into(), |s| {
         format!(

@@ -1,5 +1,5 @@
-//! `wiprig bench`: the figures of issue 8, each measured next to its baseline in the same
-//! invocation, with its target and whether it is met. Thresholds are reported, never enforced:
+//! `wiprig-bench` (also `wiprig bench`): wiprig's performance figures, each measured next to its
+//! baseline in the same invocation, with its target and whether it is met. Thresholds are reported, never enforced:
 //! the command fails (exit 2) only when a measurement cannot be carried out at all.
 //!
 //! Sections (`--only NAME,...`): `lockstep` (real-time factor of the 60 s paper-b HFMC-on run),
@@ -21,7 +21,13 @@ mod writers;
 
 pub use report::{Figure, Report, Target};
 
-use crate::rig::spec::CampaignSpec;
+use std::sync::Arc;
+use wiprig_rig::lockstep::RunResult;
+use wiprig_rig::series::Series;
+use wiprig_rig::sink::{CHUNK_SAMPLES, SeriesChunk};
+use wiprig_rig::spec::CampaignSpec;
+use wiprig_server::runner::record::{chunk_record, run_record};
+use wiprig_server::store::{ChunkRecord, RunId, RunRecord, Store};
 
 /// Every section, in the order they run.
 pub const SECTIONS: [&str; 7] = [
@@ -56,8 +62,43 @@ impl Options {
 /// The campaign every section starts from: `bench/peer/paper-b-hfmc-on.json` (paper-b's
 /// HFMC-on scenario, 60 s, sensor noise off so the peer can reproduce it), embedded.
 pub fn paper_b_hfmc_on() -> CampaignSpec {
-    CampaignSpec::from_json(include_str!("../../../bench/peer/paper-b-hfmc-on.json"))
+    CampaignSpec::from_json(include_str!("../peer/paper-b-hfmc-on.json"))
         .expect("the embedded bench campaign is valid")
+}
+
+/// A run as the server stores it: its end's record and its series as chunks.
+pub struct Recorded {
+    pub record: RunRecord,
+    pub chunks: Vec<Arc<ChunkRecord>>,
+}
+
+impl Recorded {
+    pub fn of(result: &RunResult, series: &Series) -> anyhow::Result<Self> {
+        let chunks = (0..series.len().div_ceil(CHUNK_SAMPLES))
+            .map(|index| {
+                let first_sample = index * CHUNK_SAMPLES;
+                Arc::new(chunk_record(SeriesChunk {
+                    index,
+                    first_sample,
+                    columns: series.copy_range(first_sample, CHUNK_SAMPLES),
+                }))
+            })
+            .collect();
+        Ok(Self {
+            record: run_record(result)?,
+            chunks,
+        })
+    }
+
+    /// Stores the run as the runner does at its end: the chunks not yet stored (`from` on),
+    /// in one transaction, then the end.
+    pub async fn persist(&self, store: &Store, id: RunId, from: usize) -> anyhow::Result<()> {
+        store
+            .append_chunks(id, self.chunks[from.min(self.chunks.len())..].to_vec())
+            .await?;
+        store.finish_run(id, &self.record).await?;
+        Ok(())
+    }
 }
 
 /// Runs the selected sections; an unknown section name is an error.
