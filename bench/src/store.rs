@@ -93,7 +93,10 @@ async fn store_legacy(store: &Store, id: RunId, series: &Series) -> anyhow::Resu
             rows.push((channel, index, first, values.len(), encoding, data));
         }
     }
-    let mut tx = store.pool().begin().await?;
+    let pool = store
+        .sqlite_pool()
+        .context("the old codec's baseline is measured on SQLite")?;
+    let mut tx = pool.begin().await?;
     sqlx::query("DELETE FROM series_chunks WHERE run_id = ?1")
         .bind(id)
         .execute(&mut *tx)

@@ -177,9 +177,10 @@ impl<'s> Recorder<'s> {
                 self.sink.last_chunk(chunk);
             }
         }
-        if self.deferred > 0 {
+        if self.deferred > 0 && self.sink.chunk_buffers() > 0 {
             // Nothing waited for a slow sink; say what it cost (the sink has every chunk
-            // either way, these only later).
+            // either way, these only later). A sink with no buffers asked for its chunks at
+            // the end: nothing to say.
             eprintln!(
                 "wiprig: run of {}: {} chunk(s) handed over after the run instead of during it",
                 emulation.scenario.name, self.deferred

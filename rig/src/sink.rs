@@ -54,8 +54,8 @@ pub trait RunSink: Send {
     fn live(&mut self, _row: &Row) {}
 
     /// How many chunk buffers the rig allocates before the loop starts (a chunk is ~0.8 MB;
-    /// allocating one mid-run would cost a real-time period its page faults). With none, or
-    /// all of them out, a full chunk waits for the end of the run.
+    /// allocating one mid-run would cost a real-time period its page faults). With none, every
+    /// chunk comes after the loop; with all of them out, a full chunk waits for the end too.
     fn chunk_buffers(&self) -> usize {
         0
     }

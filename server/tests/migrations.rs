@@ -47,7 +47,7 @@ async fn a_database_from_migration_0002_opens_and_reads_back_bit_for_bit() {
     // The migrations as they stood before 0003, applied by sqlx as an older server did.
     let old = dir.0.join("migrations");
     std::fs::create_dir_all(&old).unwrap();
-    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../migrations");
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../migrations/sqlite");
     for name in ["0001_initial.sql", "0002_series_zrle.sql"] {
         std::fs::copy(repo.join(name), old.join(name)).unwrap();
     }

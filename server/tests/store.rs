@@ -81,23 +81,101 @@ async fn finish(store: &Store, id: RunId, r: &CollectedRun) -> Result<(), StoreE
     store.finish_run(id, &run_record(&r.result)?).await
 }
 
-/// A unique SQLite file in its own temp dir, removed (with its WAL and SHM) on drop.
-struct TempDb {
-    _dir: common::TempDir,
-    path: PathBuf,
+/// A store's database for one test: a unique SQLite file in its own temp dir (removed with
+/// its WAL and SHM on drop), or a throwaway PostgreSQL cluster (stopped on drop).
+enum TestDb {
+    Sqlite {
+        _dir: common::TempDir,
+        path: PathBuf,
+    },
+    Postgres {
+        cluster: common::postgres::PgCluster,
+        url: String,
+    },
 }
 
-impl TempDb {
-    fn new(name: &str) -> Self {
+impl TestDb {
+    fn sqlite(name: &str) -> Self {
         let dir = common::TempDir::new(&format!("store-{name}"));
         let path = dir.0.join("wiprig.sqlite");
-        TempDb { _dir: dir, path }
+        TestDb::Sqlite { _dir: dir, path }
     }
 
+    fn postgres(name: &str) -> Self {
+        let cluster = common::postgres::PgCluster::start(name);
+        let url = cluster.url();
+        TestDb::Postgres { cluster, url }
+    }
+
+    /// What `Store::open` takes.
     fn path(&self) -> &str {
-        self.path.to_str().unwrap()
+        match self {
+            TestDb::Sqlite { path, .. } => path.to_str().unwrap(),
+            TestDb::Postgres { url, .. } => url,
+        }
+    }
+
+    /// The database file's size (SQLite only).
+    fn file_size(&self) -> Option<u64> {
+        match self {
+            TestDb::Sqlite { path, .. } => Some(std::fs::metadata(path).unwrap().len()),
+            TestDb::Postgres { cluster, .. } => {
+                let _ = cluster.port;
+                None
+            }
+        }
     }
 }
+
+/// `sql` (one `?1`/`$1` placeholder bound to `id`, or none) counted on either backend.
+async fn count(store: &Store, sql: &str, id: Option<i64>) -> i64 {
+    match store.sqlite_pool() {
+        Some(pool) => {
+            let q = sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(sql.to_string()));
+            let q = match id {
+                Some(id) => q.bind(id),
+                None => q,
+            };
+            q.fetch_one(pool).await.unwrap()
+        }
+        None => {
+            let pool = sqlx::PgPool::connect(store.location()).await.unwrap();
+            let sql = sql.replace("?1", "$1");
+            let q = sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(sql));
+            let q = match id {
+                Some(id) => q.bind(id),
+                None => q,
+            };
+            let n = q.fetch_one(&pool).await.unwrap();
+            pool.close().await;
+            n
+        }
+    }
+}
+
+/// Runs the test `$name(db: TestDb)` once on SQLite and once on PostgreSQL.
+macro_rules! on_both_backends {
+    ($($name:ident),* $(,)?) => {$(
+        mod $name {
+            #[tokio::test]
+            async fn sqlite() {
+                super::$name(super::TestDb::sqlite(stringify!($name))).await
+            }
+            #[tokio::test]
+            async fn postgres() {
+                super::$name(super::TestDb::postgres(stringify!($name))).await
+            }
+        }
+    )*};
+}
+
+on_both_backends!(
+    a_campaign_round_trips_and_survives_a_reopen,
+    a_sixty_second_run_stores_under_three_megabytes,
+    recovery_marks_runs_left_running_and_never_touches_finished_ones,
+    transitions_errors_and_cascading_delete,
+    a_run_larger_than_one_insert_batch_round_trips,
+);
 
 /// paper-b in process, each scenario cut to `duration_s`.
 fn short_paper_b(duration_s: f64) -> CampaignSpec {
@@ -199,9 +277,7 @@ async fn assert_run_matches(store: &Store, id: RunId, result: &CollectedRun) {
     }
 }
 
-#[tokio::test]
-async fn a_campaign_round_trips_and_survives_a_reopen() {
-    let db = TempDb::new("roundtrip");
+async fn a_campaign_round_trips_and_survives_a_reopen(db: TestDb) {
     // 9 s at 1 kHz: two chunks of 8192 samples per channel, so windows cross a chunk edge.
     let spec = short_paper_b(9.0);
     let results = run_campaign(&spec);
@@ -339,9 +415,7 @@ async fn a_campaign_round_trips_and_survives_a_reopen() {
     store.close().await;
 }
 
-#[tokio::test]
-async fn a_sixty_second_run_stores_under_three_megabytes() {
-    let db = TempDb::new("size");
+async fn a_sixty_second_run_stores_under_three_megabytes(db: TestDb) {
     let full = preset("paper-b").unwrap();
     let mut spec = full.clone();
     spec.link = LinkKind::InProcess;
@@ -372,7 +446,7 @@ async fn a_sixty_second_run_stores_under_three_megabytes() {
     let blob = store.series_bytes(ids[0]).await.unwrap();
     let raw = (samples * CHANNELS.len() * 8) as u64;
     store.close().await;
-    let file = std::fs::metadata(db.path()).unwrap().len();
+    let file = db.file_size().unwrap_or(0);
     println!(
         "60 s run: {samples} samples x {} channels; raw {raw} B, BLOBs {blob} B ({:.2}x), \
          file {file} B; store {store_time:?}, read all {read_time:?}, read 1 s of theta {window_time:?}",
@@ -383,9 +457,7 @@ async fn a_sixty_second_run_stores_under_three_megabytes() {
     assert!(file < 3_000_000, "{file} B file");
 }
 
-#[tokio::test]
-async fn recovery_marks_runs_left_running_and_never_touches_finished_ones() {
-    let db = TempDb::new("recover");
+async fn recovery_marks_runs_left_running_and_never_touches_finished_ones(db: TestDb) {
     let spec = short_paper_b(1.0);
     let results = run_campaign(&spec);
     let store = Store::open(db.path()).await.unwrap();
@@ -465,9 +537,7 @@ async fn recovery_marks_runs_left_running_and_never_touches_finished_ones() {
     store.close().await;
 }
 
-#[tokio::test]
-async fn transitions_errors_and_cascading_delete() {
-    let db = TempDb::new("errors");
+async fn transitions_errors_and_cascading_delete(db: TestDb) {
     let spec = short_paper_b(0.5);
     let results = run_campaign(&spec);
     let store = Store::open(db.path()).await.unwrap();
@@ -558,14 +628,7 @@ async fn transitions_errors_and_cascading_delete() {
     // Deleting a campaign removes its runs and everything under them.
     let count = |table: &'static str| {
         let store = store.clone();
-        async move {
-            sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(format!(
-                "SELECT count(*) FROM {table}"
-            )))
-            .fetch_one(store.pool())
-            .await
-            .unwrap()
-        }
+        async move { count(&store, &format!("SELECT count(*) FROM {table}"), None).await }
     };
     assert!(count("series_chunks").await > 0);
     store.delete_campaign(cid).await.unwrap();
@@ -585,10 +648,8 @@ async fn transitions_errors_and_cascading_delete() {
 /// More chunk rows and more verdicts than one multi-row INSERT takes (128 rows each) still
 /// round-trip exactly; and after the background checkpoint the database file itself, not only
 /// the WAL, holds the series.
-#[tokio::test]
-async fn a_run_larger_than_one_insert_batch_round_trips_and_is_checkpointed() {
+async fn a_run_larger_than_one_insert_batch_round_trips(db: TestDb) {
     use wiprig_server::rig::series::{Row, Series};
-    let db = TempDb::new("batches");
     let spec = short_paper_b(0.5);
     let mut results = run_campaign(&spec);
     results.truncate(1);
@@ -615,20 +676,24 @@ async fn a_run_larger_than_one_insert_batch_round_trips_and_is_checkpointed() {
     let store = Store::open(db.path()).await.unwrap();
     let (_, ids) = store_campaign(&store, &spec, &results).await;
     assert_run_matches(&store, ids[0], results[0].1.as_ref().unwrap()).await;
-    let stored: i64 = sqlx::query_scalar("SELECT count(*) FROM series_chunks WHERE run_id = ?1")
-        .bind(ids[0])
-        .fetch_one(store.pool())
-        .await
-        .unwrap();
+    let stored = count(
+        &store,
+        "SELECT count(*) FROM series_chunks WHERE run_id = ?1",
+        Some(ids[0]),
+    )
+    .await;
     assert_eq!(stored, 12 * 12);
 
+    // On SQLite, after the background checkpoint the database file itself, not only the WAL,
+    // holds the series.
     store.wait_for_checkpoint().await;
     let bytes = store.series_bytes(ids[0]).await.unwrap();
-    let file = std::fs::metadata(db.path()).unwrap().len();
-    assert!(
-        file > bytes,
-        "database file {file} B, series {bytes} B: not checkpointed"
-    );
+    if let Some(file) = db.file_size() {
+        assert!(
+            file > bytes,
+            "database file {file} B, series {bytes} B: not checkpointed"
+        );
+    }
     store.close().await;
 }
 
@@ -636,7 +701,7 @@ async fn a_run_larger_than_one_insert_batch_round_trips_and_is_checkpointed() {
 /// not leave the store believing one is still running.
 #[test]
 fn a_checkpoint_dropped_with_its_runtime_does_not_stick() {
-    let db = TempDb::new("dropped-checkpoint");
+    let db = TestDb::sqlite("dropped-checkpoint");
     let spec = short_paper_b(0.2);
     let mut results = run_campaign(&spec);
     results.truncate(1);

@@ -18,7 +18,8 @@ pub struct ServeArgs {
     /// Address to listen on [default: 127.0.0.1:8080, or the config's `bind`].
     #[arg(long)]
     bind: Option<SocketAddr>,
-    /// SQLite database file, created and migrated on first start [default: wiprig.db].
+    /// The database: an SQLite file, created and migrated on first start [default: wiprig.db],
+    /// or a PostgreSQL URL (`postgres://USER@HOST:PORT/DB`), migrated on first start.
     #[arg(long)]
     db: Option<String>,
     /// Lockstep runs at once [default: the number of cores].

@@ -69,6 +69,14 @@ fn mentions_no_space(message: &str) -> bool {
 impl From<sqlx::Error> for StoreError {
     fn from(e: sqlx::Error) -> Self {
         match &e {
+            sqlx::Error::Database(db)
+                if db
+                    .try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+                    .is_some() =>
+            {
+                postgres_fault(db.code().as_deref().unwrap_or(""), db.message())
+                    .unwrap_or(Self::Db(e))
+            }
             sqlx::Error::Database(db) => {
                 let extended = db.code().and_then(|c| c.parse::<i64>().ok());
                 let message = db.message().to_string();
@@ -92,6 +100,25 @@ impl From<sqlx::Error> for StoreError {
             _ => Self::Db(e),
         }
     }
+}
+
+/// A PostgreSQL error (by SQLSTATE) that is a fault of the storage rather than of the query:
+/// `None` for the others.
+fn postgres_fault(sqlstate: &str, message: &str) -> Option<StoreError> {
+    let message = format!("{message} (SQLSTATE {sqlstate})");
+    Some(match sqlstate {
+        // disk_full
+        "53100" => StoreError::Full(message),
+        // serialization_failure, deadlock_detected, lock_not_available, out_of_memory,
+        // too_many_connections (the server's own limit)
+        "40001" | "40P01" | "55P03" | "53200" | "53300" => StoreError::Busy(message),
+        // read_only_sql_transaction (a standby), admin_shutdown, crash_shutdown,
+        // cannot_connect_now, insufficient_privilege
+        "25006" | "57P01" | "57P02" | "57P03" | "42501" => StoreError::Unwritable(message),
+        // connection_exception and its subclasses
+        s if s.starts_with("08") => StoreError::Unwritable(message),
+        _ => return None,
+    })
 }
 
 impl From<sqlx::migrate::MigrateError> for StoreError {

@@ -28,21 +28,67 @@ pub use record::{ChunkRecord, RunRecord, TIME_CHANNEL, VerdictRecord};
 pub use reserve::RESERVE_BYTES;
 pub use types::*;
 
-/// Current time as SQL: RFC 3339 UTC with milliseconds.
-const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
-
 /// SQL text built only from this module's constants and generated `?N` placeholders (never
-/// from a caller's string: those are always bound).
+/// from a caller's string: those are always bound), in the dialect of `$store`'s backend (see
+/// [`sql`]).
 macro_rules! sqlf {
-    ($($arg:tt)*) => {
-        sqlx::AssertSqlSafe(format!($($arg)*))
+    ($store:expr, $($arg:tt)*) => {
+        sqlx::AssertSqlSafe($store.dialect().translate(&format!($($arg)*)))
+    };
+}
+
+/// `$body` once per backend: `$pool` is the backend's `$role` pool (`writer` or `reader`) and
+/// `DB` its sqlx database type, so one query text and one set of binds serve both.
+macro_rules! on_pool {
+    ($store:expr, $role:ident, |$pool:ident| $body:expr) => {
+        match &$store.backend {
+            $crate::store::connection::Backend::Sqlite(db) => {
+                #[allow(dead_code)]
+                type DB = sqlx::Sqlite;
+                let $pool = &db.$role;
+                $body
+            }
+            $crate::store::connection::Backend::Postgres(db) => {
+                #[allow(dead_code)]
+                type DB = sqlx::Postgres;
+                let $pool = &db.$role;
+                $body
+            }
+        }
+    };
+}
+
+/// `$body` once per backend with `$tx` a write transaction begun on it (see
+/// [`connection`]); the body commits it.
+macro_rules! in_write_tx {
+    ($store:expr, |$tx:ident| $body:expr) => {
+        match &$store.backend {
+            $crate::store::connection::Backend::Sqlite(db) => {
+                #[allow(dead_code)]
+                type DB = sqlx::Sqlite;
+                #[allow(unused_mut)]
+                let mut $tx = db.begin_write().await?;
+                $body
+            }
+            $crate::store::connection::Backend::Postgres(db) => {
+                #[allow(dead_code)]
+                type DB = sqlx::Postgres;
+                #[allow(unused_mut)]
+                let mut $tx = db.begin_write().await?;
+                $body
+            }
+        }
     };
 }
 
 mod record;
 mod run_end;
 mod series;
+mod sql;
 mod types;
+
+pub use sql::Dialect;
+use sql::NOW;
 
 use error::invalid;
 use types::{CampaignRaw, RunRaw};
@@ -61,7 +107,7 @@ const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.invalid IS NOT NULL) \
         AS runs_invalid, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id AND r.status = 'cancelled') AS runs_cancelled, \
-     (SELECT group_concat(DISTINCT r.firmware_name || ' ' || r.firmware_version) FROM runs r \
+     (SELECT \u{1}firmwares\u{1} FROM runs r \
         WHERE r.campaign_id = c.id AND r.firmware_name IS NOT NULL) AS firmware \
      FROM campaigns c";
 
@@ -96,27 +142,30 @@ impl Store {
     ) -> Result<(CampaignId, Vec<RunId>), StoreError> {
         let json = serde_json::to_string(campaign.spec)?;
         self.require_reserve()?;
-        let mut tx = self.begin_write().await?;
-        let id = sqlx::query_scalar::<_, i64>(sqlf!(
-            "INSERT INTO campaigns (name, preset, spec, seed, created_at) \
-             VALUES (?1, ?2, ?3, ?4, {NOW}) RETURNING id"
-        ))
-        .bind(campaign.name)
-        .bind(campaign.preset)
-        .bind(json)
-        .bind(campaign.seed as i64)
-        .fetch_one(&mut *tx)
-        .await?;
-        let mut ids = Vec::with_capacity(runs.len());
-        for run in runs {
-            let run = NewRun {
-                campaign_id: id,
-                ..*run
-            };
-            ids.push(insert_run(&mut tx, &run).await?);
-        }
-        tx.commit().await?;
-        Ok((id, ids))
+        let dialect = self.dialect();
+        in_write_tx!(self, |tx| {
+            let id = sqlx::query_scalar::<_, i64>(sqlf!(
+                self,
+                "INSERT INTO campaigns (name, preset, spec, seed, created_at) \
+                 VALUES (?1, ?2, ?3, ?4, {NOW}) RETURNING id"
+            ))
+            .bind(campaign.name)
+            .bind(campaign.preset)
+            .bind(&json)
+            .bind(campaign.seed as i64)
+            .fetch_one(&mut *tx)
+            .await?;
+            let mut ids = Vec::with_capacity(runs.len());
+            for run in runs {
+                let run = NewRun {
+                    campaign_id: id,
+                    ..*run
+                };
+                ids.push(insert_run!(dialect, &mut tx, &run)?);
+            }
+            tx.commit().await?;
+            Ok((id, ids))
+        })
     }
 
     /// Moves a campaign to `status`: `running` stamps `started_at` (once), a terminal status
@@ -129,7 +178,8 @@ impl Store {
     ) -> Result<(), StoreError> {
         let done = self
             .using_reserve(|| async {
-                Ok(sqlx::query(sqlf!(
+                on_pool!(self, writer, |pool| Ok(sqlx::query(sqlf!(
+            self,
             "UPDATE campaigns SET status = ?2, error = ?3, \
                started_at = CASE WHEN ?2 = 'running' THEN coalesce(started_at, {NOW}) ELSE started_at END, \
                finished_at = CASE WHEN ?2 IN ('completed', 'cancelled', 'failed') THEN {NOW} ELSE finished_at END \
@@ -138,11 +188,12 @@ impl Store {
         .bind(id)
         .bind(status.as_str())
         .bind(error)
-        .execute(&self.writer)
-                .await?)
+        .execute(pool)
+                .await?
+                .rows_affected()))
             })
             .await?;
-        if done.rows_affected() == 1 {
+        if done == 1 {
             return Ok(());
         }
         match self.get_campaign(id).await? {
@@ -161,25 +212,28 @@ impl Store {
     pub async fn cancel_queued_runs(&self, campaign_id: CampaignId) -> Result<u64, StoreError> {
         let done = self
             .using_reserve(|| async {
-                Ok(sqlx::query(sqlf!(
+                on_pool!(self, writer, |pool| Ok(sqlx::query(sqlf!(
+                    self,
                     "UPDATE runs SET status = 'cancelled', finished_at = {NOW} \
              WHERE campaign_id = ?1 AND status = 'queued'"
                 ))
                 .bind(campaign_id)
-                .execute(&self.writer)
-                .await?)
+                .execute(pool)
+                .await?
+                .rows_affected()))
             })
             .await?;
-        Ok(done.rows_affected())
+        Ok(done)
     }
 
     pub async fn get_campaign(&self, id: CampaignId) -> Result<Option<CampaignRow>, StoreError> {
-        sqlx::query_as::<_, CampaignRaw>(sqlf!("{CAMPAIGN_SELECT} WHERE c.id = ?1"))
-            .bind(id)
-            .fetch_optional(&self.reader)
-            .await?
-            .map(CampaignRaw::into_row)
-            .transpose()
+        let row = on_pool!(self, reader, |pool| {
+            sqlx::query_as::<_, CampaignRaw>(sqlf!(self, "{CAMPAIGN_SELECT} WHERE c.id = ?1"))
+                .bind(id)
+                .fetch_optional(pool)
+                .await?
+        });
+        row.map(CampaignRaw::into_row).transpose()
     }
 
     /// Campaigns matching `filter`, newest first; `page` counts from 1.
@@ -199,24 +253,29 @@ impl Store {
             ));
         }
         let status = filter.status.map(CampaignStatus::as_str);
-        let total = sqlx::query_scalar::<_, i64>(sqlf!(
-            "SELECT count(*) FROM campaigns c{CAMPAIGN_FILTER}"
-        ))
-        .bind(status)
-        .bind(filter.preset.as_deref())
-        .bind(filter.firmware.as_deref())
-        .fetch_one(&self.reader)
-        .await?;
-        let rows = sqlx::query_as::<_, CampaignRaw>(sqlf!(
-            "{CAMPAIGN_SELECT}{CAMPAIGN_FILTER} ORDER BY c.created_at DESC, c.id DESC LIMIT ?4 OFFSET ?5"
-        ))
-        .bind(status)
-        .bind(filter.preset.as_deref())
-        .bind(filter.firmware.as_deref())
-        .bind(i64::from(per_page))
-        .bind(i64::from(page - 1) * i64::from(per_page))
-        .fetch_all(&self.reader)
-        .await?;
+        let (total, rows) = on_pool!(self, reader, |pool| {
+            let total = sqlx::query_scalar::<_, i64>(sqlf!(
+                self,
+                "SELECT count(*) FROM campaigns c{CAMPAIGN_FILTER}"
+            ))
+            .bind(status)
+            .bind(filter.preset.as_deref())
+            .bind(filter.firmware.as_deref())
+            .fetch_one(pool)
+            .await?;
+            let rows = sqlx::query_as::<_, CampaignRaw>(sqlf!(
+                self,
+                "{CAMPAIGN_SELECT}{CAMPAIGN_FILTER} ORDER BY c.created_at DESC, c.id DESC LIMIT ?4 OFFSET ?5"
+            ))
+            .bind(status)
+            .bind(filter.preset.as_deref())
+            .bind(filter.firmware.as_deref())
+            .bind(i64::from(per_page))
+            .bind(i64::from(page - 1) * i64::from(per_page))
+            .fetch_all(pool)
+            .await?;
+            (total, rows)
+        });
         Ok(Page {
             items: rows
                 .into_iter()
@@ -240,34 +299,42 @@ impl Store {
         if c.status == CampaignStatus::Running {
             return Err(invalid("status", format!("campaign {id} is running")));
         }
-        sqlx::query("DELETE FROM campaigns WHERE id = ?1")
-            .bind(id)
-            .execute(&self.writer)
-            .await?;
+        on_pool!(self, writer, |pool| {
+            sqlx::query(sqlf!(self, "DELETE FROM campaigns WHERE id = ?1"))
+                .bind(id)
+                .execute(pool)
+                .await?
+                .rows_affected()
+        });
         Ok(())
     }
 
     /// Plans a run of an existing campaign, `queued`.
     pub async fn create_run(&self, run: NewRun<'_>) -> Result<RunId, StoreError> {
-        let mut tx = self.begin_write().await?;
-        let id = insert_run(&mut tx, &run).await?;
-        tx.commit().await?;
-        Ok(id)
+        let dialect = self.dialect();
+        in_write_tx!(self, |tx| {
+            let id = insert_run!(dialect, &mut tx, &run)?;
+            tx.commit().await?;
+            Ok(id)
+        })
     }
 
     /// `queued` -> `running`, stamping `started_at`.
     pub async fn mark_run_running(&self, id: RunId) -> Result<(), StoreError> {
         // A spent reserve means the disk is full: start nothing new.
         self.require_reserve()?;
-        let done = sqlx::query(sqlf!(
-            "UPDATE runs SET status = 'running', started_at = {NOW} \
-             WHERE id = ?1 AND status = 'queued'"
-        ))
-        .bind(id)
-        .execute(&self.writer)
-        .await?;
-        self.transition_checked(id, done.rows_affected(), RunStatus::Running)
-            .await
+        let done = on_pool!(self, writer, |pool| {
+            sqlx::query(sqlf!(
+                self,
+                "UPDATE runs SET status = 'running', started_at = {NOW} \
+                 WHERE id = ?1 AND status = 'queued'"
+            ))
+            .bind(id)
+            .execute(pool)
+            .await?
+            .rows_affected()
+        });
+        self.transition_checked(id, done, RunStatus::Running).await
     }
 
     async fn transition_checked(
@@ -279,10 +346,12 @@ impl Store {
         if affected == 1 {
             return Ok(());
         }
-        let status: Option<String> = sqlx::query_scalar("SELECT status FROM runs WHERE id = ?1")
-            .bind(id)
-            .fetch_optional(&self.reader)
-            .await?;
+        let status: Option<String> = on_pool!(self, reader, |pool| {
+            sqlx::query_scalar(sqlf!(self, "SELECT status FROM runs WHERE id = ?1"))
+                .bind(id)
+                .fetch_optional(pool)
+                .await?
+        });
         match status {
             None => Err(StoreError::NotFound { what: "run", id }),
             Some(s) => Err(invalid(
@@ -293,22 +362,26 @@ impl Store {
     }
 
     pub async fn get_run(&self, id: RunId) -> Result<Option<RunRow>, StoreError> {
-        sqlx::query_as::<_, RunRaw>(sqlf!("{RUN_SELECT} WHERE id = ?1"))
-            .bind(id)
-            .fetch_optional(&self.reader)
-            .await?
-            .map(RunRaw::into_row)
-            .transpose()
+        let row = on_pool!(self, reader, |pool| {
+            sqlx::query_as::<_, RunRaw>(sqlf!(self, "{RUN_SELECT} WHERE id = ?1"))
+                .bind(id)
+                .fetch_optional(pool)
+                .await?
+        });
+        row.map(RunRaw::into_row).transpose()
     }
 
     /// A campaign's runs in plan order (NotFound for an unknown campaign).
     pub async fn list_runs(&self, campaign_id: CampaignId) -> Result<Vec<RunRow>, StoreError> {
-        let rows = sqlx::query_as::<_, RunRaw>(sqlf!(
-            "{RUN_SELECT} WHERE campaign_id = ?1 ORDER BY ordinal"
-        ))
-        .bind(campaign_id)
-        .fetch_all(&self.reader)
-        .await?;
+        let rows = on_pool!(self, reader, |pool| {
+            sqlx::query_as::<_, RunRaw>(sqlf!(
+                self,
+                "{RUN_SELECT} WHERE campaign_id = ?1 ORDER BY ordinal"
+            ))
+            .bind(campaign_id)
+            .fetch_all(pool)
+            .await?
+        });
         if rows.is_empty() && self.get_campaign(campaign_id).await?.is_none() {
             return Err(StoreError::NotFound {
                 what: "campaign",
@@ -321,11 +394,15 @@ impl Store {
     /// The scalar metrics of a run (`run_metrics` rows), by name.
     pub async fn run_metrics(&self, id: RunId) -> Result<BTreeMap<String, f64>, StoreError> {
         self.require_run(id).await?;
-        let rows: Vec<(String, f64)> =
-            sqlx::query_as("SELECT name, value FROM run_metrics WHERE run_id = ?1")
-                .bind(id)
-                .fetch_all(&self.reader)
-                .await?;
+        let rows: Vec<(String, f64)> = on_pool!(self, reader, |pool| {
+            sqlx::query_as(sqlf!(
+                self,
+                "SELECT name, value FROM run_metrics WHERE run_id = ?1"
+            ))
+            .bind(id)
+            .fetch_all(pool)
+            .await?
+        });
         Ok(rows.into_iter().collect())
     }
 
@@ -341,13 +418,16 @@ impl Store {
             bool,
             Option<String>,
             String,
-        )> = sqlx::query_as(
-            "SELECT metric, op, \"limit\", value, passed, \"window\", message \
-                 FROM verdicts WHERE run_id = ?1 ORDER BY idx",
-        )
-        .bind(id)
-        .fetch_all(&self.reader)
-        .await?;
+        )> = on_pool!(self, reader, |pool| {
+            sqlx::query_as(sqlf!(
+                self,
+                "SELECT metric, op, \"limit\", value, passed, \"window\", message \
+                 FROM verdicts WHERE run_id = ?1 ORDER BY idx"
+            ))
+            .bind(id)
+            .fetch_all(pool)
+            .await?
+        });
         rows.into_iter()
             .map(|(metric, op, limit, value, passed, window, message)| {
                 let window: Option<Value> = window.map(|w| serde_json::from_str(&w)).transpose()?;
@@ -365,10 +445,12 @@ impl Store {
     }
 
     async fn require_run(&self, id: RunId) -> Result<(), StoreError> {
-        let found: Option<i64> = sqlx::query_scalar("SELECT id FROM runs WHERE id = ?1")
-            .bind(id)
-            .fetch_optional(&self.reader)
-            .await?;
+        let found: Option<i64> = on_pool!(self, reader, |pool| {
+            sqlx::query_scalar(sqlf!(self, "SELECT id FROM runs WHERE id = ?1"))
+                .bind(id)
+                .fetch_optional(pool)
+                .await?
+        });
         found
             .map(|_| ())
             .ok_or(StoreError::NotFound { what: "run", id })
@@ -378,38 +460,46 @@ impl Store {
     /// kept; nothing finished is touched) and their campaigns, and any campaign left `running`,
     /// become `failed` with error "interrupted". Returns how many runs were marked.
     pub async fn recover_interrupted(&self) -> Result<u64, StoreError> {
-        let mut tx = self.begin_write().await?;
-        sqlx::query(sqlf!(
+        in_write_tx!(self, |tx| {
+            sqlx::query(sqlf!(
+            self,
             "UPDATE campaigns SET status = 'failed', error = 'interrupted', finished_at = {NOW} \
              WHERE status = 'running' OR (status = 'queued' AND id IN \
                (SELECT campaign_id FROM runs WHERE status = 'running'))"
         ))
         .execute(&mut *tx)
         .await?;
-        let runs = sqlx::query(sqlf!(
+            let runs = sqlx::query(sqlf!(
+            self,
             "UPDATE runs SET status = 'interrupted', error = 'interrupted', finished_at = {NOW} \
              WHERE status = 'running'"
         ))
         .execute(&mut *tx)
         .await?;
-        // Nothing resumes a crashed campaign, so its runs that never started would wait forever:
-        // say what happened to them.
-        sqlx::query(sqlf!(
-            "UPDATE runs SET status = 'cancelled', error = 'interrupted before it started', \
+            // Nothing resumes a crashed campaign, so its runs that never started would wait forever:
+            // say what happened to them.
+            sqlx::query(sqlf!(
+                self,
+                "UPDATE runs SET status = 'cancelled', error = 'interrupted before it started', \
                finished_at = {NOW} \
              WHERE status = 'queued' AND campaign_id IN \
                (SELECT id FROM campaigns WHERE status = 'failed' AND error = 'interrupted')"
-        ))
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(runs.rows_affected())
+            ))
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await?;
+            Ok(runs.rows_affected())
+        })
     }
 
-    /// `PRAGMA integrity_check`: `Ok(())` when the file is sound, else the problems found.
+    /// SQLite's `PRAGMA integrity_check`: `Ok(())` when the file is sound, else the problems
+    /// found. PostgreSQL keeps its own checks (and checksums); there this is `Ok(())`.
     pub async fn integrity_check(&self) -> Result<(), StoreError> {
+        let Some(pool) = self.sqlite_pool() else {
+            return Ok(());
+        };
         let lines: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check")
-            .fetch_all(&self.reader)
+            .fetch_all(pool)
             .await?;
         if lines == ["ok"] {
             Ok(())
@@ -430,41 +520,47 @@ struct EncodedChunk {
     data: Vec<u8>,
 }
 
-/// Inserts one planned run in `tx` (see [`Store::create_run`]).
-async fn insert_run(
-    tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>,
-    run: &NewRun<'_>,
-) -> Result<RunId, StoreError> {
-    let values = serde_json::to_string(run.sweep_values)?;
-    let spec = serde_json::to_string(run.run_spec)?;
-    let result = sqlx::query_scalar::<_, i64>(
-        "INSERT INTO runs (campaign_id, ordinal, label, sweep_values, run_spec, seed, link) \
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7) RETURNING id",
-    )
-    .bind(run.campaign_id)
-    .bind(i64::from(run.ordinal))
-    .bind(run.label)
-    .bind(values)
-    .bind(spec)
-    .bind(run.seed as i64)
-    .bind(run.link)
-    .fetch_one(&mut **tx)
-    .await;
-    match result {
-        Ok(id) => Ok(id),
-        Err(sqlx::Error::Database(e)) if e.is_foreign_key_violation() => {
-            Err(StoreError::NotFound {
-                what: "campaign",
-                id: run.campaign_id,
-            })
+/// Inserts one planned run in `$tx`, a write transaction of a backend whose dialect is
+/// `$dialect` (see [`Store::create_run`]); a `Result` with the run's id.
+macro_rules! insert_run {
+    ($dialect:expr, $tx:expr, $run:expr) => {
+        async {
+            let run: &NewRun<'_> = $run;
+            let values = serde_json::to_string(run.sweep_values)?;
+            let spec = serde_json::to_string(run.run_spec)?;
+            let sql = $dialect.translate(
+                "INSERT INTO runs (campaign_id, ordinal, label, sweep_values, run_spec, seed, link) \
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7) RETURNING id",
+            );
+            let result = sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(sql))
+                .bind(run.campaign_id)
+                .bind(i64::from(run.ordinal))
+                .bind(run.label)
+                .bind(values)
+                .bind(spec)
+                .bind(run.seed as i64)
+                .bind(run.link)
+                .fetch_one(&mut **$tx)
+                .await;
+            match result {
+                Ok(id) => Ok::<RunId, StoreError>(id),
+                Err(sqlx::Error::Database(e)) if e.is_foreign_key_violation() => {
+                    Err(StoreError::NotFound {
+                        what: "campaign",
+                        id: run.campaign_id,
+                    })
+                }
+                Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Err(invalid(
+                    "ordinal",
+                    format!(
+                        "campaign {} already has a run {}",
+                        run.campaign_id, run.ordinal
+                    ),
+                )),
+                Err(e) => Err(e.into()),
+            }
         }
-        Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Err(invalid(
-            "ordinal",
-            format!(
-                "campaign {} already has a run {}",
-                run.campaign_id, run.ordinal
-            ),
-        )),
-        Err(e) => Err(e.into()),
-    }
+        .await
+    };
 }
+use insert_run;

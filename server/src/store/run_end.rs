@@ -20,8 +20,9 @@ impl Store {
                 ),
             ));
         }
-        let mut tx = self.begin_write().await?;
-        let done = sqlx::query(sqlf!(
+        in_write_tx!(self, |tx| {
+            let done = sqlx::query(sqlf!(
+            self,
             "UPDATE runs SET status = ?2, verdict = ?3, \"end\" = ?4, link = ?5, \
                firmware_name = ?6, firmware_version = ?7, firmware_capabilities = ?8, \
                protocol_version = ?9, metrics = ?10, timing = ?11, realtime = ?12, dut_reports = ?13, \
@@ -48,35 +49,33 @@ impl Store {
         .bind(json_text(&record.host)?)
         .execute(&mut *tx)
         .await?;
-        if done.rows_affected() != 1 {
-            tx.rollback().await?;
-            return self.transition_checked(id, 0, status).await;
-        }
+            if done.rows_affected() != 1 {
+                tx.rollback().await?;
+                return self.transition_checked(id, 0, status).await;
+            }
 
-        // One statement each for the metrics and the verdicts (see `series::insert_chunks` for
-        // why round trips count here).
-        let metrics = &record.metric_values;
-        if !metrics.is_empty() {
-            sqlx::QueryBuilder::<sqlx::Sqlite>::new(
-                "INSERT INTO run_metrics (run_id, name, value) ",
-            )
-            .push_values(metrics, |mut row, (name, value)| {
-                row.push_bind(id).push_bind(name.as_str()).push_bind(*value);
-            })
-            .build()
-            .execute(&mut *tx)
-            .await?;
-        }
-        let windows = record
-            .verdicts
-            .iter()
-            .map(|v| v.window.as_ref().map(serde_json::to_string).transpose())
-            .collect::<Result<Vec<_>, _>>()?;
-        let verdicts: Vec<_> = record.verdicts.iter().zip(windows).enumerate().collect();
-        // A spec may hold any number of criteria: batches stay far below SQLite's 32766
-        // parameters.
-        for batch in verdicts.chunks(series::ROWS_PER_INSERT) {
-            sqlx::QueryBuilder::<sqlx::Sqlite>::new(
+            // One statement each for the metrics and the verdicts (see `series::insert_chunks` for
+            // why round trips count here).
+            let metrics = &record.metric_values;
+            if !metrics.is_empty() {
+                sqlx::QueryBuilder::<DB>::new("INSERT INTO run_metrics (run_id, name, value) ")
+                    .push_values(metrics, |mut row, (name, value)| {
+                        row.push_bind(id).push_bind(name.as_str()).push_bind(*value);
+                    })
+                    .build()
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            let windows = record
+                .verdicts
+                .iter()
+                .map(|v| v.window.as_ref().map(serde_json::to_string).transpose())
+                .collect::<Result<Vec<_>, _>>()?;
+            let verdicts: Vec<_> = record.verdicts.iter().zip(windows).enumerate().collect();
+            // A spec may hold any number of criteria: batches stay far below SQLite's 32766
+            // parameters.
+            for batch in verdicts.chunks(series::ROWS_PER_INSERT) {
+                sqlx::QueryBuilder::<DB>::new(
                 "INSERT INTO verdicts (run_id, idx, metric, op, \"limit\", value, passed, \"window\", \
                  message) ",
             )
@@ -94,28 +93,30 @@ impl Store {
             .build()
             .execute(&mut *tx)
             .await?;
-        }
-        tx.commit().await?;
-        self.checkpoint_in_background();
-        Ok(())
+            }
+            tx.commit().await?;
+            self.checkpoint_in_background();
+            Ok(())
+        })
     }
 
     /// A run that could not be carried out (no DUT, refused handshake, ...): `error`, no data.
     pub async fn fail_run(&self, id: RunId, error: &str) -> Result<(), StoreError> {
         let done = self
             .using_reserve(|| async {
-                Ok(sqlx::query(sqlf!(
+                on_pool!(self, writer, |pool| Ok(sqlx::query(sqlf!(
+                    self,
                     "UPDATE runs SET status = 'error', error = ?2, finished_at = {NOW} \
              WHERE id = ?1 AND status IN ('queued', 'running')"
                 ))
                 .bind(id)
                 .bind(error)
-                .execute(&self.writer)
-                .await?)
+                .execute(pool)
+                .await?
+                .rows_affected()))
             })
             .await?;
-        self.transition_checked(id, done.rows_affected(), RunStatus::Error)
-            .await
+        self.transition_checked(id, done, RunStatus::Error).await
     }
 }
 

@@ -50,7 +50,7 @@ impl Store {
         let hi = to_s.unwrap_or(f64::INFINITY);
         let mut out: BTreeMap<String, Vec<Vec<f64>>> =
             wanted.iter().map(|c| (c.to_string(), Vec::new())).collect();
-        if lo >= hi {
+        if lo >= hi || wanted.is_empty() {
             return Ok(out);
         }
         // The chunks overlapping [lo, hi), always including `t` to cut them exactly.
@@ -67,14 +67,16 @@ impl Store {
              WHERE run_id = ?1 AND t_last >= ?2 AND t_first < ?3 AND channel IN ({placeholders}) \
              ORDER BY channel, chunk_index"
         );
-        let mut q = sqlx::query_as::<_, ChunkRow>(sqlx::AssertSqlSafe(sql))
-            .bind(run_id)
-            .bind(lo)
-            .bind(hi);
-        for c in &fetch {
-            q = q.bind(*c);
-        }
-        let rows = q.fetch_all(&self.reader).await?;
+        let rows = on_pool!(self, reader, |pool| {
+            let mut q = sqlx::query_as::<_, ChunkRow>(sqlf!(self, "{sql}"))
+                .bind(run_id)
+                .bind(lo)
+                .bind(hi);
+            for c in &fetch {
+                q = q.bind(*c);
+            }
+            q.fetch_all(pool).await?
+        });
         // Decoding is CPU work (tens of ms for a whole run): off the async workers, on every
         // core.
         let mut decoded_rows = Vec::with_capacity(rows.len());
@@ -165,37 +167,69 @@ impl Store {
         {
             encoded.extend(part);
         }
-        let mut tx = self.begin_write().await?;
-        let running: Option<i64> =
-            sqlx::query_scalar("SELECT id FROM runs WHERE id = ?1 AND status = 'running'")
-                .bind(run_id)
-                .fetch_optional(&mut *tx)
-                .await?;
-        if running.is_some() {
-            insert_chunks(&mut tx, run_id, &encoded).await?;
-        }
-        tx.commit().await?;
-        Ok(())
+        in_write_tx!(self, |tx| {
+            let running: Option<i64> = sqlx::query_scalar(sqlf!(
+                self,
+                "SELECT id FROM runs WHERE id = ?1 AND status = 'running'"
+            ))
+            .bind(run_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+            // Many rows per statement: sqlx runs each statement on the connection's worker
+            // thread, and one round trip per chunk (96 for a 60 s run) cost 2-10 ms of thread
+            // wake-ups on a 2-vCPU VM, as much as the encoding.
+            for batch in encoded
+                .chunks(ROWS_PER_INSERT)
+                .filter(|_| running.is_some())
+            {
+                let mut insert = sqlx::QueryBuilder::<DB>::new(
+                    "INSERT INTO series_chunks (run_id, channel, chunk_index, first_sample, \
+                       n_samples, t_first, t_last, encoding, data) ",
+                );
+                insert.push_values(batch, |mut row, c| {
+                    row.push_bind(run_id)
+                        .push_bind(c.channel)
+                        .push_bind(c.index as i64)
+                        .push_bind(c.first_sample as i64)
+                        .push_bind(c.n_samples as i64)
+                        .push_bind(c.t_first)
+                        .push_bind(c.t_last)
+                        .push_bind(c.encoding)
+                        .push_bind(c.data.as_slice());
+                });
+                insert.push(" ON CONFLICT DO NOTHING");
+                insert.build().execute(&mut *tx).await?;
+            }
+            tx.commit().await?;
+            Ok(())
+        })
     }
 
     /// The channels stored for a run, by name.
     async fn stored_channels(&self, run_id: RunId) -> Result<Vec<String>, StoreError> {
-        Ok(
-            sqlx::query_scalar("SELECT DISTINCT channel FROM series_chunks WHERE run_id = ?1")
-                .bind(run_id)
-                .fetch_all(&self.reader)
-                .await?,
-        )
+        Ok(on_pool!(self, reader, |pool| {
+            sqlx::query_scalar(sqlf!(
+                self,
+                "SELECT DISTINCT channel FROM series_chunks WHERE run_id = ?1"
+            ))
+            .bind(run_id)
+            .fetch_all(pool)
+            .await?
+        }))
     }
 
     /// Total bytes of stored series BLOBs of a run (what the chunks cost on disk, before page
     /// overhead).
     pub async fn series_bytes(&self, run_id: RunId) -> Result<u64, StoreError> {
-        let n: Option<i64> =
-            sqlx::query_scalar("SELECT sum(length(data)) FROM series_chunks WHERE run_id = ?1")
-                .bind(run_id)
-                .fetch_one(&self.reader)
-                .await?;
+        let n: Option<i64> = on_pool!(self, reader, |pool| {
+            sqlx::query_scalar(sqlf!(
+                self,
+                "SELECT sum(length(data)) FROM series_chunks WHERE run_id = ?1"
+            ))
+            .bind(run_id)
+            .fetch_one(pool)
+            .await?
+        });
         Ok(n.unwrap_or(0) as u64)
     }
 }
@@ -287,36 +321,6 @@ fn encode_one(
     }
 }
 
-/// Rows per multi-row INSERT: 9 parameters each, far below SQLite's 32766; a whole 60 s run
-/// (12 channels x 8 chunks) goes in one statement.
+/// Rows per multi-row INSERT: 9 parameters each, far below SQLite's 32766 and PostgreSQL's
+/// 65535; a whole 60 s run (12 channels x 8 chunks) goes in one statement.
 pub(super) const ROWS_PER_INSERT: usize = 128;
-
-/// Inserts encoded chunks inside the caller's transaction, many rows per statement: sqlx runs
-/// each statement on the connection's worker thread, and one round trip per chunk (96 for a
-/// 60 s run) cost 2-10 ms of thread wake-ups on a 2-vCPU VM, as much as the encoding.
-pub(super) async fn insert_chunks(
-    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
-    run_id: RunId,
-    chunks: &[EncodedChunk],
-) -> Result<(), StoreError> {
-    for batch in chunks.chunks(ROWS_PER_INSERT) {
-        let mut insert = sqlx::QueryBuilder::<sqlx::Sqlite>::new(
-            "INSERT INTO series_chunks (run_id, channel, chunk_index, first_sample, n_samples, \
-               t_first, t_last, encoding, data) ",
-        );
-        insert.push_values(batch, |mut row, c| {
-            row.push_bind(run_id)
-                .push_bind(c.channel)
-                .push_bind(c.index as i64)
-                .push_bind(c.first_sample as i64)
-                .push_bind(c.n_samples as i64)
-                .push_bind(c.t_first)
-                .push_bind(c.t_last)
-                .push_bind(c.encoding)
-                .push_bind(c.data.as_slice());
-        });
-        insert.push(" ON CONFLICT DO NOTHING");
-        insert.build().execute(&mut **tx).await?;
-    }
-    Ok(())
-}

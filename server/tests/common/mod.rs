@@ -2,6 +2,8 @@
 //! an ephemeral port with a temporary SQLite file, spoken to over plain HTTP/1.1.
 #![allow(dead_code)] // each test file uses its own part
 
+pub mod postgres;
+
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::process::{Child, Command, Stdio};
