@@ -7,6 +7,7 @@
 //   #/live/ID               a running run's channels over SSE
 //   #/compare?a=run:1&b=..  two runs or campaigns side by side
 //   #/timing/ID             jitter histogram and overruns of a realtime run
+//   #/rigs                  where runs run: the server's own workers and the rig agents
 //
 // A view is `async (root, params, ctx)`: it fills `root` and resolves once loaded (the route is
 // then in `window.wiprig.ready`); `ctx` (a ViewContext) holds its cleanups, polling and abort
@@ -20,6 +21,7 @@ import { runView } from "./views/run.js";
 import { liveView } from "./views/live.js";
 import { compareView } from "./views/compare.js";
 import { timingView } from "./views/timing.js";
+import { rigsView } from "./views/rigs.js";
 
 // ---------------------------------------------------------------- routing and view lifecycle
 
@@ -77,6 +79,7 @@ const routes = [
   [/^\/live\/(\d+)$/, liveView, "campaigns"],
   [/^\/timing\/(\d+)$/, timingView, "campaigns"],
   [/^\/compare$/, compareView, "compare"],
+  [/^\/rigs\/?$/, rigsView, "rigs"],
 ];
 
 let current = null;

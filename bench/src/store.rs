@@ -15,7 +15,7 @@ use std::time::Instant;
 use wiprig_rig::series::{CHANNELS, Series};
 use wiprig_rig::sink::CHUNK_SAMPLES;
 use wiprig_rig::spec::CampaignSpec;
-use wiprig_server::store::{NewCampaign, NewRun, RunId, Store};
+use wiprig_server::store::{NewCampaign, NewRun, RunId, RunRoute, Store};
 
 /// The fetch item 4 times (and item 5 loads): 6 channels, 2000 points each.
 pub const SERIES_QUERY: &str =
@@ -65,6 +65,7 @@ pub async fn new_run(store: &Store, spec: &CampaignSpec) -> anyhow::Result<RunId
     let link = spec.link.to_string();
     let run = store
         .create_run(NewRun {
+            route: RunRoute::any_lockstep(),
             campaign_id: campaign,
             ordinal: 0,
             label: &spec.scenarios[0].name,

@@ -229,6 +229,9 @@ pub struct ScenarioSpec {
     /// [`FIRMWARES`]; a campaign naming both compares them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub firmware: Option<String>,
+    /// Tags a rig must have to run this scenario, on top of the campaign's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub requires: Vec<String>,
 }
 
 /// Firmware builds the rig can launch: `rust` (the `wiprig-firmware` binary, or the same code
@@ -278,6 +281,9 @@ pub struct CampaignSpec {
     /// Repeat the scenarios over a parameter grid and/or Monte Carlo draws.
     #[serde(default)]
     pub sweep: SweepSpec,
+    /// Tags a rig must have to run this campaign's runs (see [`requires`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub requires: Vec<String>,
 }
 
 fn default_link() -> LinkKind {
@@ -422,6 +428,10 @@ impl CampaignSpec {
             return Err(bad("name", "must not be empty"));
         }
         check_len("name", &self.name, MAX_NAME_BYTES)?;
+        requires::validate("requires", &self.requires)?;
+        for (i, s) in self.scenarios.iter().enumerate() {
+            requires::validate(&format!("scenarios[{i}].requires"), &s.requires)?;
+        }
         if let Some(d) = &self.description {
             check_len("description", d, MAX_DESCRIPTION_BYTES)?;
         }
@@ -530,5 +540,6 @@ impl CampaignSpec {
     }
 }
 
+pub mod requires;
 #[cfg(test)]
 mod tests;

@@ -25,6 +25,14 @@
 //! name = "f2808"
 //! path = "/dev/ttyUSB0"
 //! max_baud = 3000000
+//!
+//! agent_token = "other-secret" # bearer token of `wiprig agent`s (never the user token)
+//!
+//! [fleet]
+//! lease_s = 10.0              # a claimed run's lease; a rig that dies is noticed this late
+//! max_attempts = 3            # a lockstep run is handed out at most this often
+//! poll_s = 20.0               # an agent's request for work is held open this long
+//! offline_after_s = 60.0      # an agent silent this long is shown offline
 //! ```
 
 use serde::Deserialize;
@@ -148,6 +156,36 @@ pub struct ServerConfig {
     pub host_check_s: f64,
     pub limits: Limits,
     pub serial: Vec<SerialDevice>,
+    /// Bearer token of the rig agents (`wiprig agent --token`), separate from `token`: an
+    /// agent can report on runs, a user can submit them, and neither can do the other's part.
+    pub agent_token: Option<String>,
+    pub fleet: Fleet,
+}
+
+/// How the queue hands out runs (`[fleet]`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Fleet {
+    /// Seconds a claimed run's lease lasts; its holder renews it every third of that. A rig
+    /// that dies is noticed this long after.
+    pub lease_s: f64,
+    /// Times a lockstep run is handed out before a lapsed lease gives it up (`error`).
+    pub max_attempts: u32,
+    /// Longest an agent's request for work is held open when there is none.
+    pub poll_s: f64,
+    /// An agent not heard from for this long is shown offline.
+    pub offline_after_s: f64,
+}
+
+impl Default for Fleet {
+    fn default() -> Self {
+        Self {
+            lease_s: 10.0,
+            max_attempts: 3,
+            poll_s: 20.0,
+            offline_after_s: 60.0,
+        }
+    }
 }
 
 impl Default for ServerConfig {
@@ -160,6 +198,8 @@ impl Default for ServerConfig {
             host_check_s: 0.25,
             limits: Limits::default(),
             serial: Vec::new(),
+            agent_token: None,
+            fleet: Fleet::default(),
         }
     }
 }
@@ -170,6 +210,17 @@ impl ServerConfig {
         crate::rig::link::SerialDevices::allowlist(
             self.serial.iter().map(|d| (d.name.clone(), d.path.clone())),
         )
+    }
+
+    /// How this server takes part in the queue.
+    pub fn runner_config(&self) -> crate::runner::RunnerConfig {
+        crate::runner::RunnerConfig {
+            workers: self.workers,
+            devices: self.serial_devices(),
+            device_names: self.serial.iter().map(|d| d.name.clone()).collect(),
+            lease: std::time::Duration::from_secs_f64(self.fleet.lease_s),
+            max_attempts: self.fleet.max_attempts,
+        }
     }
 
     /// Reads and checks a TOML file.
@@ -210,8 +261,40 @@ impl ServerConfig {
                 ),
             ));
         }
-        if !(1..=64).contains(&self.workers) {
-            return Err(invalid("workers", "must be in 1..=64"));
+        if self.workers > 64 {
+            return Err(invalid(
+                "workers",
+                "must be in 0..=64 (0: a coordinator that runs nothing itself)",
+            ));
+        }
+        if self
+            .agent_token
+            .as_deref()
+            .is_some_and(|t| t.trim().len() < 8)
+        {
+            return Err(invalid("agent_token", "must be at least 8 characters"));
+        }
+        if self.agent_token.is_some() && self.agent_token == self.token {
+            return Err(invalid(
+                "agent_token",
+                "must differ from `token`: agents must not hold the users' token",
+            ));
+        }
+        let f = &self.fleet;
+        if !(0.3..=3600.0).contains(&f.lease_s) {
+            return Err(invalid("fleet.lease_s", "must be in 0.3..=3600 seconds"));
+        }
+        if !(1..=100).contains(&f.max_attempts) {
+            return Err(invalid("fleet.max_attempts", "must be in 1..=100"));
+        }
+        if !(0.1..=300.0).contains(&f.poll_s) {
+            return Err(invalid("fleet.poll_s", "must be in 0.1..=300 seconds"));
+        }
+        if !(f.offline_after_s.is_finite() && f.offline_after_s > 0.0) {
+            return Err(invalid(
+                "fleet.offline_after_s",
+                "must be a positive number",
+            ));
         }
         if !(0.0..=10.0).contains(&self.host_check_s) {
             return Err(invalid(

@@ -9,6 +9,7 @@
 //! record, in one place). The rig engine itself is the `wiprig-rig` crate, re-exported here as
 //! [`rig`] so that one path names it everywhere; the benchmarks are the `wiprig-bench` crate.
 
+pub mod agent;
 pub mod api;
 pub mod cli;
 pub mod config;

@@ -71,6 +71,11 @@ pub const ASSETS: &[Asset] = &[
         "text/javascript; charset=utf-8"
     ),
     asset!(
+        "/views/rigs.js",
+        "views/rigs.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
         "/views/common.js",
         "views/common.js",
         "text/javascript; charset=utf-8"

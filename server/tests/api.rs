@@ -553,7 +553,7 @@ fn a_rerun_replays_the_campaign_bit_for_bit_on_a_simulated_link() {
 }
 
 #[test]
-fn kill_9_mid_campaign_then_restart_marks_the_interrupted_run_and_keeps_finished_ones() {
+fn kill_9_mid_campaign_then_restart_reruns_the_lockstep_runs_it_held_and_keeps_finished_ones() {
     let db = temp_db("crash");
     let mut server = Server::start(&db);
     let spec = r#"{"spec": {"name": "crash", "link": "in-process",
@@ -582,20 +582,25 @@ fn kill_9_mid_campaign_then_restart_marks_the_interrupted_run_and_keeps_finished
     server.child.wait().unwrap();
     drop(server);
 
+    // The runs that were running are lockstep: their leases lapse at the restart and they go
+    // back in the queue, which the restarted server takes up; the campaign completes.
     let server = Server::start(&db);
-    let (_, after) = server.json("GET", &format!("/api/campaigns/{id}"), None);
-    assert_eq!(after["campaign"]["status"], "failed", "{after}");
-    assert_eq!(after["campaign"]["error"], "interrupted");
+    let after = common::wait_done(&server, id);
+    assert_eq!(after["campaign"]["status"], "completed", "{after}");
     let runs = after["runs"].as_array().unwrap();
-    assert!(
-        runs.iter().any(|r| r["status"] == "interrupted"),
-        "{runs:?}"
-    );
-    assert!(runs.iter().all(|r| r["status"] != "running"));
-    assert!(
-        runs.iter().all(|r| r["status"] != "queued"),
-        "no run waits forever: {runs:?}"
-    );
+    assert!(runs.iter().all(|r| r["status"] == "completed"), "{runs:?}");
+    let was_running: Vec<i64> = before["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["status"] == "running")
+        .map(|r| r["id"].as_i64().unwrap())
+        .collect();
+    for r in runs {
+        let again = was_running.contains(&r["id"].as_i64().unwrap());
+        assert_eq!(r["attempts"], if again { 2 } else { 1 }, "{r}");
+        assert_eq!(r["rig"], "local");
+    }
     // Every run that had completed before the kill is intact.
     for r in before["runs"]
         .as_array()

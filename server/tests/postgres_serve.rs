@@ -6,7 +6,7 @@
 mod common;
 
 use common::postgres::PgCluster;
-use common::{Server, create, temp_db, wait_done};
+use common::{Server, create, outcome, temp_db, wait_done};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -16,38 +16,6 @@ const SWEEP: &str = r#"{"spec": {"name": "pg", "link": "in-process", "seed": 4,
       "disturbance": {"segments": [{"type": "half_sine", "start_s": 0.5, "duration_s": 1, "peak_n": 40}]},
       "criteria": [{"metric": "tilt_bound_held", "op": "==", "limit": 1}]}],
     "sweep": {"monte_carlo": {"runs": 4, "seed": 9, "ranges": {"push_scale": [0.5, 1.5]}}}}}"#;
-
-/// What a campaign's runs gave, run by run: label, status, verdict, metrics, criteria, and the
-/// full-rate series as CSV (every channel, shortest round-trip text: bit for bit), as its
-/// table rows (the response is chunked) and a digest of them.
-fn outcome(server: &Server, done: &serde_json::Value) -> Vec<serde_json::Value> {
-    (done["runs"].as_array().unwrap().iter())
-        .map(|r| {
-            let id = r["id"].as_i64().unwrap();
-            let (status, run) = server.json("GET", &format!("/api/runs/{id}"), None);
-            assert_eq!(status, 200, "{run}");
-            let (status, csv) = server.request("GET", &format!("/api/runs/{id}/series.csv"), None);
-            assert_eq!(status, 200);
-            let rows: Vec<&str> = csv
-                .lines()
-                .filter(|l| l.matches(',').count() == 11)
-                .collect();
-            let digest = rows.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, row| {
-                row.bytes()
-                    .fold(h, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
-            });
-            serde_json::json!({
-                "label": run["run"]["label"],
-                "status": run["run"]["status"],
-                "verdict": run["run"]["verdict"],
-                "metrics": run["run"]["metrics"],
-                "criteria": run["criteria"],
-                "csv_rows": rows.len(),
-                "csv_digest": digest,
-            })
-        })
-        .collect()
-}
 
 #[test]
 fn a_campaign_on_postgres_gives_what_sqlite_gives_and_survives_a_restart() {
@@ -95,7 +63,7 @@ fn a_campaign_on_postgres_gives_what_sqlite_gives_and_survives_a_restart() {
 fn a_server_killed_mid_campaign_on_postgres_is_recovered_on_the_next_start() {
     let pg = PgCluster::start("crash");
     let url = pg.url();
-    let mut server = Server::start(Path::new(&url));
+    let mut server = Server::start_with(Path::new(&url), &["--config", &short_lease()]);
     let spec = r#"{"spec": {"name": "crash", "link": "in-process",
         "scenarios": [{"name": "stand", "duration_s": 20.0}],
         "sweep": {"cartesian": {"seed": [1,2,3,4,5,6,7,8,9,10,11,12]}}}}"#;
@@ -116,25 +84,25 @@ fn a_server_killed_mid_campaign_on_postgres_is_recovered_on_the_next_start() {
     server.child.wait().unwrap();
     drop(server);
 
-    let server = Server::start(Path::new(&url));
-    let (_, after) = server.json("GET", &format!("/api/campaigns/{id}"), None);
-    assert_eq!(after["campaign"]["status"], "failed", "{after}");
-    assert_eq!(after["campaign"]["error"], "interrupted");
+    // On PostgreSQL a restarted replica cannot tell its old self's leases from another
+    // replica's: they lapse after the lease (1 s here), and the lockstep runs go again.
+    let server = Server::start_with(Path::new(&url), &["--config", &short_lease()]);
+    let after = common::wait_done(&server, id);
+    assert_eq!(after["campaign"]["status"], "completed", "{after}");
     let runs = after["runs"].as_array().unwrap();
-    assert!(
-        runs.iter().any(|r| r["status"] == "interrupted"),
-        "{runs:?}"
-    );
-    assert!(runs.iter().any(|r| r["status"] == "completed"), "{runs:?}");
-    assert!(
-        runs.iter()
-            .all(|r| !matches!(r["status"].as_str(), Some("running" | "queued"))),
-        "{runs:?}"
-    );
+    assert!(runs.iter().all(|r| r["status"] == "completed"), "{runs:?}");
+    assert!(runs.iter().any(|r| r["attempts"] == 2), "{runs:?}");
     // A finished run kept its whole series.
     let finished = runs.iter().find(|r| r["status"] == "completed").unwrap();
     assert_eq!(
         common::stored_samples(&server, finished["id"].as_i64().unwrap()),
         20_000
     );
+}
+
+/// A config with a 1 s lease, so a dead replica's runs are taken up quickly.
+fn short_lease() -> String {
+    common::temp_config("pg-lease", "[fleet]\nlease_s = 1.0\n")
+        .to_string_lossy()
+        .into_owned()
 }

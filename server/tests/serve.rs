@@ -270,9 +270,10 @@ fn sigterm_stores_the_run_in_progress_as_interrupted_with_its_data_so_far() {
     );
     let samples = stored_samples(&server, run);
     assert!((300..30_000).contains(&samples), "{samples} samples");
+    // Its one run has ended (interrupted): the campaign is over, and says so.
     let (_, c) = server.json("GET", &format!("/api/campaigns/{id}"), None);
-    assert_eq!(c["campaign"]["status"], "cancelled", "{c}");
-    assert_eq!(c["campaign"]["error"], "the server shut down", "{c}");
+    assert_eq!(c["campaign"]["status"], "completed", "{c}");
+    assert_eq!(c["campaign"]["runs_errored"], 1, "{c}");
 }
 
 #[test]
@@ -295,8 +296,17 @@ fn a_crash_keeps_the_chunks_a_running_run_had_stored() {
     assert_eq!(samples, 8192);
     server.child.kill().unwrap();
     server.child.wait().unwrap();
+    // A real-time run cannot be replayed as it ran: once its lease lapses (at the restart,
+    // on SQLite) it is interrupted with what it had stored.
     let server = Server::start(&db);
-    let (_, v) = server.json("GET", &format!("/api/runs/{run}"), None);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let v = loop {
+        let (_, v) = server.json("GET", &format!("/api/runs/{run}"), None);
+        if v["run"]["status"] != "running" || Instant::now() > deadline {
+            break v;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
     assert_eq!(v["run"]["status"], "interrupted", "{v}");
     assert!(stored_samples(&server, run) >= 8192);
     let (status, csv) = server.request("GET", &format!("/api/runs/{run}/series.csv"), None);

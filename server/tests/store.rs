@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::backends::{TestDb, count};
+
 use std::path::PathBuf;
 use std::time::Instant;
 use wiprig_server::rig::campaign::{CollectedRun, run_all};
@@ -16,8 +18,8 @@ use wiprig_server::rig::sink::{CHUNK_SAMPLES, SeriesChunk, SeriesCollector};
 use wiprig_server::rig::spec::CampaignSpec;
 use wiprig_server::runner::record::{chunk_record, run_record};
 use wiprig_server::store::{
-    CampaignFilter, CampaignId, CampaignStatus, NewCampaign, NewRun, RunId, RunStatus, Store,
-    StoreError,
+    CampaignFilter, CampaignId, CampaignStatus, NewCampaign, NewRun, RunId, RunRoute, RunStatus,
+    Store, StoreError,
 };
 
 /// A planned run and what it gave.
@@ -81,94 +83,6 @@ async fn finish(store: &Store, id: RunId, r: &CollectedRun) -> Result<(), StoreE
     store.finish_run(id, &run_record(&r.result)?).await
 }
 
-/// A store's database for one test: a unique SQLite file in its own temp dir (removed with
-/// its WAL and SHM on drop), or a throwaway PostgreSQL cluster (stopped on drop).
-enum TestDb {
-    Sqlite {
-        _dir: common::TempDir,
-        path: PathBuf,
-    },
-    Postgres {
-        cluster: common::postgres::PgCluster,
-        url: String,
-    },
-}
-
-impl TestDb {
-    fn sqlite(name: &str) -> Self {
-        let dir = common::TempDir::new(&format!("store-{name}"));
-        let path = dir.0.join("wiprig.sqlite");
-        TestDb::Sqlite { _dir: dir, path }
-    }
-
-    fn postgres(name: &str) -> Self {
-        let cluster = common::postgres::PgCluster::start(name);
-        let url = cluster.url();
-        TestDb::Postgres { cluster, url }
-    }
-
-    /// What `Store::open` takes.
-    fn path(&self) -> &str {
-        match self {
-            TestDb::Sqlite { path, .. } => path.to_str().unwrap(),
-            TestDb::Postgres { url, .. } => url,
-        }
-    }
-
-    /// The database file's size (SQLite only).
-    fn file_size(&self) -> Option<u64> {
-        match self {
-            TestDb::Sqlite { path, .. } => Some(std::fs::metadata(path).unwrap().len()),
-            TestDb::Postgres { cluster, .. } => {
-                let _ = cluster.port;
-                None
-            }
-        }
-    }
-}
-
-/// `sql` (one `?1`/`$1` placeholder bound to `id`, or none) counted on either backend.
-async fn count(store: &Store, sql: &str, id: Option<i64>) -> i64 {
-    match store.sqlite_pool() {
-        Some(pool) => {
-            let q = sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(sql.to_string()));
-            let q = match id {
-                Some(id) => q.bind(id),
-                None => q,
-            };
-            q.fetch_one(pool).await.unwrap()
-        }
-        None => {
-            let pool = sqlx::PgPool::connect(store.location()).await.unwrap();
-            let sql = sql.replace("?1", "$1");
-            let q = sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(sql));
-            let q = match id {
-                Some(id) => q.bind(id),
-                None => q,
-            };
-            let n = q.fetch_one(&pool).await.unwrap();
-            pool.close().await;
-            n
-        }
-    }
-}
-
-/// Runs the test `$name(db: TestDb)` once on SQLite and once on PostgreSQL.
-macro_rules! on_both_backends {
-    ($($name:ident),* $(,)?) => {$(
-        mod $name {
-            #[tokio::test]
-            async fn sqlite() {
-                super::$name(super::TestDb::sqlite(stringify!($name))).await
-            }
-            #[tokio::test]
-            async fn postgres() {
-                super::$name(super::TestDb::postgres(stringify!($name))).await
-            }
-        }
-    )*};
-}
-
 on_both_backends!(
     a_campaign_round_trips_and_survives_a_reopen,
     a_sixty_second_run_stores_under_three_megabytes,
@@ -205,6 +119,7 @@ async fn store_campaign(
         let link = String::from(single.link.clone());
         let id = store
             .create_run(NewRun {
+                route: RunRoute::any_lockstep(),
                 campaign_id: cid,
                 ordinal: ordinal as u32,
                 label: &plan.label,
@@ -477,6 +392,7 @@ async fn recovery_marks_runs_left_running_and_never_touches_finished_ones(db: Te
         ids.push(
             store
                 .create_run(NewRun {
+                    route: RunRoute::any_lockstep(),
                     campaign_id: cid,
                     ordinal,
                     label: "hfmc-off",
@@ -500,26 +416,25 @@ async fn recovery_marks_runs_left_running_and_never_touches_finished_ones(db: Te
     assert_eq!(store.recover_interrupted().await.unwrap(), 0, "idempotent");
     let runs = store.list_runs(cid).await.unwrap();
     let statuses: Vec<RunStatus> = runs.iter().map(|r| r.status).collect();
-    // Nothing resumes a crashed campaign: its never-started runs are cancelled, not left
-    // waiting forever.
+    // The run that was running with no lease to lapse is interrupted; the queued one stays in
+    // the queue, which any worker resumes.
     assert_eq!(
         statuses,
         [
             RunStatus::Completed,
             RunStatus::Interrupted,
-            RunStatus::Cancelled
+            RunStatus::Queued
         ]
-    );
-    assert_eq!(
-        runs[2].error.as_deref(),
-        Some("interrupted before it started")
     );
     assert_eq!(runs[1].error.as_deref(), Some("interrupted"));
     assert!(runs[1].finished_at.is_some());
     assert_run_matches(&store, ids[0], first).await;
     let c = store.get_campaign(cid).await.unwrap().unwrap();
-    assert_eq!(c.status, CampaignStatus::Failed);
-    assert_eq!(c.error.as_deref(), Some("interrupted"));
+    assert_eq!(
+        c.status,
+        CampaignStatus::Running,
+        "it still has a queued run"
+    );
     // The other campaign, completed before the crash, is untouched.
     assert_eq!(
         store
@@ -592,6 +507,7 @@ async fn transitions_errors_and_cascading_delete(db: TestDb) {
     assert!(empty["t"].is_empty());
     let document = serde_json::to_value(&spec).unwrap();
     let new_run = |campaign_id, ordinal| NewRun {
+        route: RunRoute::any_lockstep(),
         campaign_id,
         ordinal,
         label: "x",

@@ -1,6 +1,6 @@
 // #/campaign/ID: a campaign's header (progress, verdict counts, firmware, spec) and its runs with
-// their sweep point, verdict (an invalid run with its reason) and headline metrics; polled while
-// the campaign is not over.
+// their sweep point, verdict (an invalid run with its reason), headline metrics and the rig each
+// ran on; the runs waiting for a rig no one has, with why; polled while the campaign is not over.
 
 import { api, h, num, date, elapsed, badge, runVerdictBadge, verdictCounts, withUnit, headlineMetrics, TERMINAL_CAMPAIGN } from "../util.js";
 import { section, metaList, messageBox, firmwareText, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
@@ -9,6 +9,8 @@ export async function campaignView(root, [id], ctx) {
   const msg = messageBox();
   const head = h("div");
   const tbody = h("tbody");
+  // Runs no rig online can take (`waiting`: one reason each); empty, it is hidden.
+  const waiting = h("div", { class: "message message-info", id: "waiting", role: "status", "aria-live": "polite" });
   // The headline metrics' columns: the campaign record's `summary` of each run has them.
   const headline = headlineMetrics();
   root.append(
@@ -16,6 +18,7 @@ export async function campaignView(root, [id], ctx) {
     msg.el,
     section(
       "Runs",
+      waiting,
       h(
         "div",
         { class: "table-wrap" },
@@ -25,7 +28,7 @@ export async function campaignView(root, [id], ctx) {
           h(
             "thead",
             {},
-            h("tr", {}, ["#", "Label", "Sweep point", "Status", "Verdict", ...headline.map((m) => m.title), "Firmware", "Links"].map((c) =>
+            h("tr", {}, ["#", "Label", "Sweep point", "Status", "Verdict", ...headline.map((m) => m.title), "Firmware", "Rig", "Links"].map((c) =>
               h("th", { scope: "col" }, c))),
           ),
           tbody,
@@ -34,8 +37,24 @@ export async function campaignView(root, [id], ctx) {
     ),
   );
   let lastKey = "";
+  let lastWaitKey = "[]";
   async function refresh() {
-    const { campaign: c, runs } = await api(`/api/campaigns/${id}`, { signal: ctx.signal });
+    const { campaign: c, runs, waiting: reasons } = await api(`/api/campaigns/${id}`, { signal: ctx.signal });
+    // (an older server sends no `waiting`; the live region is rewritten only when it changes)
+    const waits = Array.isArray(reasons) ? reasons.map(String) : [];
+    const waitKey = JSON.stringify(waits);
+    if (waitKey !== lastWaitKey) {
+      lastWaitKey = waitKey;
+      waiting.replaceChildren(
+        ...(waits.length
+          ? [
+            h("strong", {}, `Waiting for a rig: ${waits.length} run${waits.length === 1 ? "" : "s"}. `),
+            h("a", { href: "#/rigs" }, "See the rigs"),
+            h("ul", { class: "waiting" }, waits.map((w) => h("li", {}, w))),
+          ]
+          : []),
+      );
+    }
     const key = JSON.stringify([c, runs]);
     if (key !== lastKey) {
       lastKey = key;
@@ -88,6 +107,7 @@ export async function campaignView(root, [id], ctx) {
             r.verdict === "invalid" && r.invalid ? h("div", { class: "invalid-reason" }, r.invalid) : null),
           headline.map((d) => h("td", { class: "num" }, m[d.name] != null ? withUnit(d.name, m[d.name], 3) : "—")),
           h("td", {}, firmwareText(r.firmware)),
+          rigCell(r),
           h("td", {}, links),
         );
       }),
@@ -96,4 +116,15 @@ export async function campaignView(root, [id], ctx) {
   }
   await refresh();
   ctx.every(1000, refresh);
+}
+
+/** Where a run ran (or runs): `local` or an agent's name, and its attempt when not the first. */
+function rigCell(r) {
+  if (!r.rig) return h("td", { class: "rig-cell" }, "—");
+  return h(
+    "td",
+    { class: "rig-cell" },
+    h("a", { href: "#/rigs" }, r.rig),
+    r.attempts > 1 ? h("span", { class: "muted" }, ` (attempt ${r.attempts})`) : null,
+  );
 }

@@ -48,6 +48,8 @@ export async function runView(root, [id], ctx) {
     metaList([
       ["Firmware", firmwareText(run.firmware)],
       ["Link / timing", `${run.link} · ${timing.mode || "lockstep"} at ${timing.rate_hz || 1000} Hz`],
+      ["Rig", rigText(run)],
+      Array.isArray(run.requires) && run.requires.length ? ["Needs tags", run.requires.map(String).join(", ")] : null,
       ["Seed", String(run.seed)],
       ["Sweep point", Array.isArray(run.sweep_values) && run.sweep_values.length ? run.sweep_values.map(([k, v]) => `${k} = ${num(v)}`).join(", ") : "—"],
       ["Duration", run.metrics ? `${num(run.metrics.duration_s)} s (${run.metrics.samples} samples)` : "—"],
@@ -183,6 +185,17 @@ export async function runView(root, [id], ctx) {
   if (Array.isArray(run.dut_reports) && run.dut_reports.length) {
     root.append(section("Fault frames the DUT sent", h("pre", { class: "json" }, JSON.stringify(run.dut_reports, null, 2))));
   }
+}
+
+/** Where the run ran (`local` or an agent's name; a dash on an older server), and its attempt. */
+function rigText(run) {
+  if (!run.rig) return h("span", { id: "run-rig" }, "—");
+  return h(
+    "span",
+    { id: "run-rig" },
+    h("a", { href: "#/rigs" }, run.rig),
+    run.attempts > 1 ? `, attempt ${run.attempts}` : "",
+  );
 }
 
 /** The key to the plots' shading: how many stalls, the worst of them, how many not drawn. */

@@ -120,6 +120,7 @@ fn single(spec: &CampaignSpec, index: Option<usize>) -> CampaignSpec {
             .into_iter()
             .collect(),
         sweep: SweepSpec::default(),
+        requires: spec.requires.clone(),
     }
 }
 

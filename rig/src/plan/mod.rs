@@ -73,6 +73,34 @@ impl PlannedRun {
     pub fn is_exclusive(&self) -> bool {
         is_exclusive(&self.spec)
     }
+
+    /// A run planned elsewhere, from its own spec as the planner made it (one scenario, no
+    /// sweep): what a rig agent or another replica is handed from the queue. It is validated
+    /// again under `limits`, since it crossed a process boundary.
+    pub fn from_run_spec(
+        spec: CampaignSpec,
+        ordinal: u32,
+        label: String,
+        limits: &Limits,
+    ) -> Result<PlannedRun, SpecError> {
+        if spec.scenarios.len() != 1 {
+            return Err(SpecError::new(
+                "scenarios",
+                format!(
+                    "a planned run has one scenario, got {}",
+                    spec.scenarios.len()
+                ),
+            ));
+        }
+        if expand::run_count(&spec)? != 1 {
+            return Err(SpecError::new("sweep", "a planned run has no sweep left"));
+        }
+        let mut plan = Plan::build(spec, limits)?;
+        let mut run = plan.runs.remove(0);
+        run.ordinal = ordinal;
+        run.label = label;
+        Ok(run)
+    }
 }
 
 /// A validated campaign and its runs, in order.

@@ -9,11 +9,17 @@ use axum::http::{Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
+/// Where the rig agents' routes are: they take `agent_token`, and only it.
+pub const AGENT_PREFIX: &str = "/api/agent/";
+
 pub async fn require_token(
     State(state): State<AppState>,
     request: Request,
     next: Next,
 ) -> Response {
+    if request.uri().path().starts_with(AGENT_PREFIX) {
+        return require_agent_token(&state, request, next).await;
+    }
     let mutating = !matches!(
         *request.method(),
         Method::GET | Method::HEAD | Method::OPTIONS
@@ -33,6 +39,29 @@ pub async fn require_token(
         Some(g) if !constant_time_eq(g.as_bytes(), token.as_bytes()) => "the bearer token is wrong",
         Some(_) => return next.run(request).await,
     };
+    unauthorized(reason)
+}
+
+/// Agents authenticate with `agent_token`, separate from the user token: the user token is
+/// refused here like any wrong token, and a server with no `agent_token` takes no agent.
+async fn require_agent_token(state: &AppState, request: Request, next: Next) -> Response {
+    let given = request
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(bearer_token);
+    let reason = match (state.config.agent_token.as_deref(), given) {
+        (None, _) => "this server takes no rig agents: set `agent_token` in its config",
+        (Some(_), None) => "a rig agent needs `Authorization: Bearer <agent_token>`",
+        (Some(t), Some(g)) if constant_time_eq(g.as_bytes(), t.as_bytes()) => {
+            return next.run(request).await;
+        }
+        (Some(_), Some(_)) => "the agent token is wrong",
+    };
+    unauthorized(reason)
+}
+
+fn unauthorized(reason: &str) -> Response {
     let mut response = ApiError {
         status: StatusCode::UNAUTHORIZED,
         code: "unauthorized",

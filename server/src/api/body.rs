@@ -17,6 +17,10 @@ use axum::response::{IntoResponse, Response};
 use std::time::Duration;
 use tokio_stream::StreamExt;
 
+/// Largest body of a rig agent's request: a whole series chunk (12 channels of 8192 f64 is
+/// 786 KB) with room.
+const AGENT_BODY_BYTES: usize = 4 << 20;
+
 /// What a body read may start with before its first bytes say how much more there is.
 const FIRST_ALLOCATION: usize = 64 << 10;
 
@@ -32,7 +36,12 @@ pub(super) async fn read_body(
         return next.run(request).await;
     }
     let limits = &state.config.limits;
-    let limit = limits.max_body_bytes;
+    // A rig agent's series chunk is ~0.8 MB (authenticated before any byte is read).
+    let limit = if request.uri().path().starts_with(super::auth::AGENT_PREFIX) {
+        limits.max_body_bytes.max(AGENT_BODY_BYTES)
+    } else {
+        limits.max_body_bytes
+    };
     // hyper already refused a Content-Length that is not a number (400), so one that does not
     // parse here is two differing values: left to the read below.
     let declared = request

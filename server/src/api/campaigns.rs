@@ -139,10 +139,9 @@ async fn start(
         .create_campaign_with_runs(&documents.campaign(&plan, preset), &documents.runs(&plan))
         .await?;
     drop(documents);
-    let exclusive = plan.is_exclusive();
-    state
-        .runner
-        .submit(id, run_ids.into_iter().zip(plan.runs).collect(), exclusive);
+    drop(run_ids);
+    // The runs are in the database's queue now; whoever is free takes them.
+    state.runner.wake();
     let location = format!("/api/campaigns/{id}");
     Ok((
         StatusCode::ACCEPTED,
@@ -214,8 +213,8 @@ pub(super) async fn cancel(
             field: Some("status".into()),
         });
     }
-    state.runner.cancel(id);
-    let cancelled = state.store.cancel_queued_runs(id).await?;
+    // In the database: no replica or agent claims its queued runs from now on.
+    let cancelled = state.store.cancel_campaign(id).await?;
     Ok((
         StatusCode::ACCEPTED,
         Json(json!({"id": id, "status": "cancelling", "runs_cancelled": cancelled})),
@@ -285,7 +284,8 @@ pub(super) async fn get_one(
 ) -> Result<Json<Value>, ApiError> {
     let campaign = campaign_by_id(&state, &id).await?;
     let id = campaign.id;
-    let runs = state.store.list_runs(id).await?;
+    let runs_rows = state.store.list_runs(id).await?;
+    let runs = &runs_rows;
     // Each run with what a campaign's table shows (so a page needs no request per run); the
     // whole record is at its location.
     let headline = crate::rig::metrics::table::headline();
@@ -308,10 +308,15 @@ pub(super) async fn get_one(
                 "mode": r.run_spec.pointer("/timing/mode"),
                 "firmware": r.firmware,
                 "error": r.error,
+                "rig": r.rig,
+                "attempts": r.attempts,
                 "summary": summary,
                 "location": format!("/api/runs/{}", r.id),
             })
         })
         .collect();
-    Ok(Json(json!({"campaign": campaign, "runs": runs})))
+    let waiting = super::rigs::waiting_reasons(&state, &runs_rows).await?;
+    Ok(Json(
+        json!({"campaign": campaign, "runs": runs, "waiting": waiting}),
+    ))
 }

@@ -4,6 +4,7 @@
 //! document and the dashboard. [`serve`] runs it behind a listener with read timeouts and a
 //! connection cap.
 
+mod agent;
 mod auth;
 mod body;
 mod campaigns;
@@ -16,6 +17,7 @@ mod metrics;
 mod model;
 pub mod openapi;
 mod presets;
+mod rigs;
 mod runs;
 mod send_deadline;
 pub mod series_cache;
@@ -71,7 +73,7 @@ impl AppState {
     /// errors name a device as the request did (`serial:f2808@460800`), never by its path.
     pub fn new(store: Store, config: ServerConfig) -> Self {
         Self {
-            runner: Runner::new(store.clone(), config.workers, config.serial_devices()),
+            runner: Runner::new(store.clone(), config.runner_config()),
             store,
             live_slots: Arc::new(Semaphore::new(config.limits.live_streams())),
             config: Arc::new(config),
@@ -101,6 +103,13 @@ pub(crate) fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(runs::series_csv))
         .routes(routes!(live::live))
         .routes(routes!(compare::compare))
+        .routes(routes!(rigs::list))
+        .routes(routes!(agent::register))
+        .routes(routes!(agent::claim))
+        .routes(routes!(agent::renew))
+        .routes(routes!(agent::chunk))
+        .routes(routes!(agent::live))
+        .routes(routes!(agent::finish))
 }
 
 /// The whole application router.

@@ -2,6 +2,7 @@
 //! returns `anyhow::Result` (the binary's edge), mapped here to the exit codes in
 //! [`EXIT_CODES`].
 
+mod agent;
 mod bench;
 mod check_host;
 mod design;
@@ -47,6 +48,9 @@ enum Command {
     Presets,
     /// Run the HTTP API server.
     Serve(serve::ServeArgs),
+    /// Run a rig agent on this host: take runs from a server, carry them out on this host's
+    /// links, devices and firmware, and report them back (outbound HTTP only).
+    Agent(agent::AgentArgs),
     /// Measure the performance figures next to their baselines (targets reported, not enforced):
     /// runs the `wiprig-bench` binary built next to this one.
     Bench(bench::BenchArgs),
@@ -85,6 +89,7 @@ pub fn main() -> ExitCode {
         Command::Model(args) => model::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Serve(args) => serve::run(&args),
+        Command::Agent(args) => agent::run(&args),
         Command::Design(args) => design::run(&args),
         Command::Bench(args) => {
             return bench::run(&args).unwrap_or_else(|e| {

@@ -28,6 +28,9 @@ pub enum LiveEvent {
 #[derive(Debug, Clone, Default)]
 pub struct LiveHub {
     runs: Arc<Mutex<HashMap<RunId, broadcast::Sender<LiveEvent>>>>,
+    /// Where this server's events also go for the other replicas' viewers (see
+    /// [`super::live_relay`]); unset with one server.
+    relay: Arc<std::sync::OnceLock<mpsc::UnboundedSender<(RunId, LiveEvent)>>>,
 }
 
 impl LiveHub {
@@ -40,6 +43,14 @@ impl LiveHub {
         if let Ok(mut runs) = self.runs.lock() {
             runs.insert(id, out.clone());
         }
+        let relay = self.relay.get().cloned();
+        let send = move |event: LiveEvent| {
+            if let Some(relay) = &relay {
+                let _ = relay.send((id, event.clone()));
+            }
+            // No viewer is not an error: the rows are simply not shown.
+            let _ = out.send(event);
+        };
         let batcher = tokio::spawn(async move {
             let mut batch = Vec::new();
             let mut tick = tokio::time::interval(BATCH_PERIOD);
@@ -52,17 +63,49 @@ impl LiveHub {
                     },
                     _ = tick.tick() => {
                         if !batch.is_empty() {
-                            // No viewer is not an error: the rows are simply not shown.
-                            let _ = out.send(LiveEvent::Samples(Arc::new(std::mem::take(&mut batch))));
+                            send(LiveEvent::Samples(Arc::new(std::mem::take(&mut batch))));
                         }
                     }
                 }
             }
             if !batch.is_empty() {
-                let _ = out.send(LiveEvent::Samples(Arc::new(batch)));
+                send(LiveEvent::Samples(Arc::new(batch)));
             }
         });
         (tx, batcher)
+    }
+
+    /// Rows of run `id` that a rig agent sent this server: to its viewers here, and relayed
+    /// to the other replicas'.
+    pub fn publish(&self, id: RunId, rows: Vec<Row>) {
+        let event = LiveEvent::Samples(Arc::new(rows));
+        if let Some(relay) = self.relay.get() {
+            let _ = relay.send((id, event.clone()));
+        }
+        self.deliver(id, event);
+    }
+
+    /// An event of run `id` from elsewhere (relayed by another replica): to its viewers here,
+    /// opening its channel on the first batch and closing it on the end.
+    pub fn deliver(&self, id: RunId, event: LiveEvent) {
+        let Ok(mut runs) = self.runs.lock() else {
+            return;
+        };
+        if let LiveEvent::End(_) = event {
+            if let Some(out) = runs.remove(&id) {
+                let _ = out.send(event);
+            }
+            return;
+        }
+        let out = runs
+            .entry(id)
+            .or_insert_with(|| broadcast::channel(VIEWER_BACKLOG).0);
+        let _ = out.send(event);
+    }
+
+    /// Relays this server's events to `relay` from now on (set once).
+    pub fn relay_to(&self, relay: mpsc::UnboundedSender<(RunId, LiveEvent)>) {
+        let _ = self.relay.set(relay);
     }
 
     /// A viewer of run `id`, if it is running.
@@ -72,6 +115,9 @@ impl LiveHub {
 
     /// Ends run `id`'s channel: viewers get `End(status)`.
     pub fn close(&self, id: RunId, status: &str) {
+        if let Some(relay) = self.relay.get() {
+            let _ = relay.send((id, LiveEvent::End(status.to_string())));
+        }
         let sender = self.runs.lock().ok().and_then(|mut r| r.remove(&id));
         if let Some(s) = sender {
             let _ = s.send(LiveEvent::End(status.to_string()));

@@ -1,40 +1,54 @@
-//! The campaign queue: runs campaigns' runs on the rig, stores each result as it completes, and
-//! shows running runs live.
+//! The server's own rig workers, and the queue's upkeep. The queue itself is in the database
+//! ([`crate::store::Store::claim_run`]): campaigns are stored with their runs `queued`, and
+//! every worker (this server's, another replica's, a rig agent's) claims its next run there
+//! under a lease it renews. So any replica accepts a campaign, and whoever is free runs it.
 //!
-//! One semaphore of `workers` slots is the rig. A lockstep run takes one slot (lockstep runs are
-//! independent, each its own DUT, so they share the cores); a real-time or serial run takes all
-//! of them, so it runs alone: one clock, one port, no lockstep run stealing its core. The
-//! semaphore is fair, so campaigns run in the order they were submitted.
+//! One semaphore of `workers` slots is this server's rig. A lockstep run takes one slot
+//! (lockstep runs are independent, each its own DUT, so they share the cores); a real-time or
+//! serial run takes all of them, so it runs alone: one clock, one port, no lockstep run
+//! stealing its core. `workers = 0` makes the server a pure coordinator that runs nothing.
 //!
 //! The loops are synchronous and run on blocking threads; they talk to the async side only
-//! through their tap's bounded channels (`try_send`), so the HTTP side never blocks or jitters
+//! through their sink's bounded channels (`try_send`), so the HTTP side never blocks or jitters
 //! them, and they never await the store.
 
+mod dispatch;
 pub mod live;
+mod live_relay;
 mod persist;
 pub mod record;
-mod sink;
+pub mod sink;
 
-use crate::rig::campaign;
 use crate::rig::link::SerialDevices;
 use crate::rig::lockstep::{RigError, RunResult};
-use crate::rig::plan::PlannedRun;
-use crate::store::{CampaignId, CampaignStatus, ChunkRecord, RunId, Store, StoreError};
+use crate::store::{ChunkRecord, RunId, Store, StoreError};
+pub use dispatch::{QUEUE_POLL, new_session, planned_run, renew_every};
 use live::LiveHub;
 use persist::persistently;
-use sink::{CHUNK_BACKLOG, StoreSink};
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tokio::sync::{Semaphore, mpsc};
+use tokio::sync::{Semaphore, mpsc, watch};
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
-/// One run the queue will carry out: its stored id and its planned run.
-pub type QueuedRun = (RunId, PlannedRun);
+/// How the server takes part in the queue.
+#[derive(Debug, Clone)]
+pub struct RunnerConfig {
+    /// Runs at once on this server (0: none, a coordinator).
+    pub workers: usize,
+    /// How a serial link's device is read: the config's allowlist.
+    pub devices: SerialDevices,
+    /// The allowlist's names (the devices this server may be handed runs for).
+    pub device_names: Vec<String>,
+    /// How long a claimed run's lease lasts without renewal.
+    pub lease: Duration,
+    /// Times a lockstep run is handed out before a lapsed lease gives it up.
+    pub max_attempts: u32,
+}
 
-/// The queue. Cheap to clone.
+/// The server's rig workers and the queue's upkeep. Cheap to clone.
 #[derive(Clone)]
 pub struct Runner {
     inner: Arc<Inner>,
@@ -42,14 +56,17 @@ pub struct Runner {
 
 struct Inner {
     store: Store,
-    /// How a serial link's device is read: the config's allowlist.
-    devices: SerialDevices,
-    workers: u32,
+    config: RunnerConfig,
+    /// This process's identity as a lease holder: `replica:ID`, new at every start.
+    owner: String,
     slots: Semaphore,
-    cancels: Mutex<HashSet<CampaignId>>,
-    /// Stop flags of the runs in progress, and whether each is exclusive (real time or serial).
+    /// Stop flags of the runs in progress here, and whether each is exclusive (real time or
+    /// serial).
     running: Mutex<HashMap<RunId, (Arc<AtomicBool>, bool)>>,
     live: LiveHub,
+    /// Bumped whenever the queue may have work (a campaign stored, a run ended here): the
+    /// dispatcher and agents' long polls wake on it instead of waiting for their next poll.
+    queue_changed: watch::Sender<u64>,
     shutdown: CancellationToken,
     tracker: TaskTracker,
     /// The host's real-time check, as `/api/health` shows it.
@@ -57,26 +74,38 @@ struct Inner {
 }
 
 impl Runner {
-    pub fn new(store: Store, workers: usize, devices: SerialDevices) -> Self {
-        let workers = workers.clamp(1, 64) as u32;
-        Self {
+    /// The runner; its dispatcher and the queue's upkeep start at once (on the current tokio
+    /// runtime).
+    pub fn new(store: Store, config: RunnerConfig) -> Self {
+        let workers = config.workers.min(64);
+        let runner = Self {
             inner: Arc::new(Inner {
                 store,
-                devices,
-                workers,
-                slots: Semaphore::new(workers as usize),
-                cancels: Mutex::default(),
+                owner: format!("replica:{}", dispatch::process_id()),
+                slots: Semaphore::new(workers),
+                config: RunnerConfig { workers, ..config },
                 running: Mutex::default(),
                 live: LiveHub::default(),
+                queue_changed: watch::Sender::new(0),
                 shutdown: CancellationToken::new(),
                 tracker: TaskTracker::new(),
                 host: Mutex::new(serde_json::json!({"status": "off"})),
             }),
-        }
+        };
+        runner.start();
+        runner
     }
 
     pub fn workers(&self) -> usize {
-        self.inner.workers as usize
+        self.inner.config.workers
+    }
+
+    pub fn store(&self) -> &Store {
+        &self.inner.store
+    }
+
+    pub fn config(&self) -> &RunnerConfig {
+        &self.inner.config
     }
 
     pub fn live(&self) -> &LiveHub {
@@ -90,6 +119,23 @@ impl Runner {
 
     pub fn is_shutting_down(&self) -> bool {
         self.inner.shutdown.is_cancelled()
+    }
+
+    /// This process's identity as a lease holder.
+    pub fn owner(&self) -> &str {
+        &self.inner.owner
+    }
+
+    /// The queue may have work: wakes the dispatcher and the agents waiting for a run.
+    pub fn wake(&self) {
+        self.inner
+            .queue_changed
+            .send_modify(|n| *n = n.wrapping_add(1));
+    }
+
+    /// A receiver that sees [`Runner::wake`].
+    pub fn queue_changes(&self) -> watch::Receiver<u64> {
+        self.inner.queue_changed.subscribe()
     }
 
     /// The host's real-time check: `{"status": "off" | "checking" | "failed", ...}`, or, once
@@ -112,8 +158,9 @@ impl Runner {
         }
         self.set_host(serde_json::json!({"status": "checking"}));
         let runner = self.clone();
+        let workers = self.workers() as u32;
         self.inner.tracker.spawn(async move {
-            let Ok(_rig) = runner.inner.slots.acquire_many(runner.inner.workers).await else {
+            let Ok(_rig) = runner.inner.slots.acquire_many(workers).await else {
                 return;
             };
             let check = tokio::task::spawn_blocking(move || {
@@ -139,39 +186,10 @@ impl Runner {
         }
     }
 
-    /// Queues campaign `id`'s runs (already stored as `queued`, in order).
-    pub fn submit(&self, id: CampaignId, runs: Vec<QueuedRun>, exclusive: bool) {
-        let parallel = if exclusive {
-            1
-        } else {
-            (self.inner.workers as usize).min(runs.len()).max(1)
-        };
-        let runner = self.clone();
-        self.inner
-            .tracker
-            .spawn(async move { runner.execute(id, runs, exclusive, parallel).await });
-    }
-
-    /// No further run of campaign `id` starts; runs in progress finish and are kept.
-    pub fn cancel(&self, id: CampaignId) {
-        if let Ok(mut c) = self.inner.cancels.lock() {
-            c.insert(id);
-        }
-    }
-
-    fn cancelled(&self, id: CampaignId) -> bool {
-        self.is_shutting_down()
-            || self
-                .inner
-                .cancels
-                .lock()
-                .map(|c| c.contains(&id))
-                .unwrap_or(false)
-    }
-
-    /// Graceful shutdown: no run starts any more; real-time and serial runs stop now (stored
-    /// `interrupted` with their data so far); lockstep runs get `grace` to finish, then stop
-    /// too. Returns once every campaign task has stored what it has.
+    /// Graceful shutdown: no run starts here any more; real-time and serial runs stop now
+    /// (stored `interrupted` with their data so far); lockstep runs get `grace` to finish, then
+    /// stop and go back in the queue for another worker (or this server's next start). Returns
+    /// once every run task has stored what it has.
     pub async fn shutdown(&self, grace: Duration) {
         self.inner.shutdown.cancel();
         self.stop_runs(true);
@@ -195,152 +213,6 @@ impl Runner {
         }
     }
 
-    async fn execute(
-        &self,
-        id: CampaignId,
-        runs: Vec<QueuedRun>,
-        exclusive: bool,
-        parallel: usize,
-    ) {
-        let store = &self.inner.store;
-        let what = format!("campaign {id}: status running");
-        let started = persistently(
-            &what,
-            &self.inner.shutdown,
-            StoreError::is_transient,
-            || store.set_campaign_status(id, CampaignStatus::Running, None),
-        );
-        // Invalid: the campaign was cancelled before it began; its runs then start nothing.
-        if let Err(e) = started.await
-            && !matches!(e, StoreError::Invalid { .. })
-        {
-            eprintln!("wiprig: {what}: not stored: {e}");
-        }
-        let queue = Arc::new(Mutex::new(runs.into_iter()));
-        let mut lanes = tokio::task::JoinSet::new();
-        for _ in 0..parallel {
-            let (runner, queue) = (self.clone(), queue.clone());
-            lanes.spawn(async move { runner.lane(id, &queue, exclusive).await });
-        }
-        while lanes.join_next().await.is_some() {}
-        let (end, error) = if self.is_shutting_down() {
-            (CampaignStatus::Cancelled, Some("the server shut down"))
-        } else if self.cancelled(id) {
-            (CampaignStatus::Cancelled, None)
-        } else {
-            (CampaignStatus::Completed, None)
-        };
-        if end == CampaignStatus::Cancelled {
-            let what = format!("campaign {id}: cancelling its queued runs");
-            let done = persistently(
-                &what,
-                &self.inner.shutdown,
-                StoreError::is_transient,
-                || store.cancel_queued_runs(id),
-            );
-            self.log_failure(&what, done.await.map(|_| ()));
-        }
-        let what = format!("campaign {id}: status {end}");
-        let done = persistently(
-            &what,
-            &self.inner.shutdown,
-            StoreError::is_transient,
-            || store.set_campaign_status(id, end, error),
-        );
-        self.log_failure(&what, done.await);
-        if let Ok(mut c) = self.inner.cancels.lock() {
-            c.remove(&id);
-        }
-    }
-
-    /// Takes the campaign's next run while there is one, each on a rig slot.
-    async fn lane(
-        &self,
-        id: CampaignId,
-        queue: &Mutex<std::vec::IntoIter<QueuedRun>>,
-        exclusive: bool,
-    ) {
-        let need = if exclusive { self.inner.workers } else { 1 };
-        loop {
-            if self.cancelled(id) {
-                return;
-            }
-            let permit = tokio::select! {
-                p = self.inner.slots.acquire_many(need) => match p {
-                    Ok(p) => p,
-                    Err(_) => return,
-                },
-                _ = self.inner.shutdown.cancelled() => return,
-            };
-            // Cancelled while waiting for the rig: start nothing.
-            if self.cancelled(id) {
-                return;
-            }
-            let next = queue.lock().map(|mut it| it.next()).unwrap_or(None);
-            let Some((run_id, planned)) = next else {
-                return;
-            };
-            self.run_one(run_id, planned, exclusive).await;
-            drop(permit);
-        }
-    }
-
-    /// Carries out one run: marks it running, runs it on a blocking thread with its taps, and
-    /// stores the result (or the error).
-    async fn run_one(&self, run_id: RunId, planned: PlannedRun, exclusive: bool) {
-        let store = &self.inner.store;
-        // Fails for good when the run was cancelled meanwhile: skip it.
-        let what = format!("run {run_id}: status running");
-        let marked = persistently(
-            &what,
-            &self.inner.shutdown,
-            StoreError::is_transient,
-            || store.mark_run_running(run_id),
-        );
-        if let Err(e) = marked.await {
-            if !matches!(e, StoreError::Invalid { .. }) {
-                eprintln!("wiprig: {what}: {e}; the run is not started");
-            }
-            return;
-        }
-        let stop = Arc::new(AtomicBool::new(false));
-        if let Ok(mut running) = self.inner.running.lock() {
-            running.insert(run_id, (stop.clone(), exclusive));
-        }
-        // A shutdown that began before the flag was registered still stops the run.
-        if self.is_shutting_down() && exclusive {
-            stop.store(true, Ordering::Relaxed);
-        }
-        let (live_tx, batcher) = self.inner.live.open(run_id);
-        let (chunk_tx, chunk_rx) = mpsc::channel::<ChunkRecord>(CHUNK_BACKLOG);
-        let (recycle_tx, recycle_rx) = std::sync::mpsc::channel();
-        let writer = tokio::spawn(write_chunks(
-            self.clone(),
-            run_id,
-            chunk_rx,
-            recycle_tx,
-            stop.clone(),
-        ));
-        let mut sink = StoreSink {
-            live: live_tx,
-            chunks: chunk_tx,
-            recycled: recycle_rx,
-            stop,
-        };
-        let devices = self.inner.devices.clone();
-        let result =
-            tokio::task::spawn_blocking(move || campaign::run(&planned, &devices, &mut sink)).await;
-        // The sink's senders went with the run: the writer stores every chunk and ends; the
-        // run's end goes in after its last chunk.
-        let disk_full = writer.await.unwrap_or(None);
-        let status = self.store_result(run_id, result, disk_full).await;
-        let _ = batcher.await;
-        self.inner.live.close(run_id, status);
-        if let Ok(mut running) = self.inner.running.lock() {
-            running.remove(&run_id);
-        }
-    }
-
     /// Stores a run's end, retrying while the storage fault passes (see [`persist`]), and
     /// says which status it got. `disk_full` is set when the chunk writer stopped the run
     /// because the disk was full: the result is then not attempted, and the run ends as
@@ -360,7 +232,7 @@ impl Runner {
                 let stored = match record::run_record(&r) {
                     Ok(rec) => {
                         persistently(&what, shutdown, retry_result, || {
-                            store.finish_run(run_id, &rec)
+                            store.finish_run_as(run_id, Some(&self.inner.owner), &rec)
                         })
                         .await
                     }
@@ -377,7 +249,7 @@ impl Runner {
             (Err(e), None) => format!("the run panicked: {e}"),
         };
         let stored = persistently(&what, shutdown, StoreError::is_transient, || {
-            store.fail_run(run_id, &failure)
+            store.fail_run_as(run_id, Some(&self.inner.owner), &failure)
         })
         .await;
         self.log_failure(&what, stored);

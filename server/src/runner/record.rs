@@ -3,12 +3,14 @@
 //! chunks as named columns. The store knows none of the rig's types; the rig none of the
 //! store's.
 
+use crate::rig::link::LinkKind;
 use crate::rig::lockstep::RunResult;
-use crate::rig::plan::Plan;
+use crate::rig::plan::{Plan, PlannedRun};
 use crate::rig::series::CHANNELS;
 use crate::rig::sink::SeriesChunk;
+use crate::rig::spec::TimingMode;
 use crate::store::{
-    ChunkRecord, NewCampaign, NewRun, RunRecord, RunStatus, StoreError, StoredFirmware,
+    ChunkRecord, NewCampaign, NewRun, RunRecord, RunRoute, RunStatus, StoreError, StoredFirmware,
     VerdictRecord,
 };
 use serde_json::Value;
@@ -84,6 +86,21 @@ pub fn chunk_record(chunk: SeriesChunk) -> ChunkRecord {
 pub struct PlanDocuments {
     campaign: Value,
     runs: Vec<(Value, String)>,
+    routes: Vec<RunRoute>,
+}
+
+/// Which rigs may run `run` (see [`RunRoute`]).
+pub fn route_of(run: &PlannedRun) -> RunRoute {
+    let spec = run.spec();
+    RunRoute {
+        requires: spec.requires_of(0),
+        device: match &spec.link {
+            LinkKind::Serial { path, .. } => Some(path.clone()),
+            _ => None,
+        },
+        exclusive: run.is_exclusive(),
+        lockstep: spec.timing.mode == TimingMode::Lockstep,
+    }
 }
 
 impl PlanDocuments {
@@ -95,6 +112,7 @@ impl PlanDocuments {
                 .iter()
                 .map(|r| Ok((serde_json::to_value(r.spec())?, r.spec().link.to_string())))
                 .collect::<Result<_, serde_json::Error>>()?,
+            routes: plan.runs.iter().map(route_of).collect(),
         })
     }
 
@@ -113,7 +131,8 @@ impl PlanDocuments {
         plan.runs
             .iter()
             .zip(&self.runs)
-            .map(|(run, (spec, link))| NewRun {
+            .zip(&self.routes)
+            .map(|((run, (spec, link)), route)| NewRun {
                 campaign_id: 0,
                 ordinal: run.ordinal,
                 label: &run.label,
@@ -121,6 +140,7 @@ impl PlanDocuments {
                 run_spec: spec,
                 seed: run.spec().seed,
                 link,
+                route,
             })
             .collect()
     }

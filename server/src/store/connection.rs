@@ -252,6 +252,15 @@ impl Store {
         }
     }
 
+    /// The PostgreSQL writer pool, if this store is on PostgreSQL (its LISTEN/NOTIFY carries
+    /// live rows between replicas).
+    pub fn postgres_pool(&self) -> Option<&sqlx::PgPool> {
+        match &self.backend {
+            Backend::Postgres(db) => Some(&db.writer),
+            Backend::Sqlite(_) => None,
+        }
+    }
+
     /// Closes every connection (the last one checkpoints the WAL); the store is unusable
     /// afterwards.
     pub async fn close(&self) {

@@ -81,12 +81,16 @@ macro_rules! in_write_tx {
     };
 }
 
+mod agents;
+mod queue;
 mod record;
 mod run_end;
 mod series;
 mod sql;
 mod types;
 
+pub use agents::{AgentInfo, AgentRow};
+pub use queue::{ClaimedRun, Claimer, Expired};
 pub use sql::Dialect;
 use sql::NOW;
 
@@ -114,7 +118,7 @@ const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.
 const RUN_SELECT: &str = "SELECT id, campaign_id, ordinal, label, sweep_values, status, verdict, \
      \"end\", run_spec, seed, link, firmware_name, firmware_version, firmware_capabilities, \
      protocol_version, metrics, timing, realtime, dut_reports, error, started_at, finished_at, \
-     invalid, budget, host FROM runs";
+     invalid, budget, host, rig, attempts, requires FROM runs";
 
 const CAMPAIGN_FILTER: &str = " WHERE (?1 IS NULL OR c.status = ?1) \
      AND (?2 IS NULL OR c.preset = ?2) \
@@ -201,6 +205,8 @@ impl Store {
                 what: "campaign",
                 id,
             }),
+            // Already there (the queue settles a campaign when its last run ends).
+            Some(c) if c.status == status => Ok(()),
             Some(c) => Err(invalid(
                 "status",
                 format!("campaign {id} is {} and cannot become {status}", c.status),
@@ -456,42 +462,6 @@ impl Store {
             .ok_or(StoreError::NotFound { what: "run", id })
     }
 
-    /// On start: runs left `running` by a crash become `interrupted` (their data so far is
-    /// kept; nothing finished is touched) and their campaigns, and any campaign left `running`,
-    /// become `failed` with error "interrupted". Returns how many runs were marked.
-    pub async fn recover_interrupted(&self) -> Result<u64, StoreError> {
-        in_write_tx!(self, |tx| {
-            sqlx::query(sqlf!(
-            self,
-            "UPDATE campaigns SET status = 'failed', error = 'interrupted', finished_at = {NOW} \
-             WHERE status = 'running' OR (status = 'queued' AND id IN \
-               (SELECT campaign_id FROM runs WHERE status = 'running'))"
-        ))
-        .execute(&mut *tx)
-        .await?;
-            let runs = sqlx::query(sqlf!(
-            self,
-            "UPDATE runs SET status = 'interrupted', error = 'interrupted', finished_at = {NOW} \
-             WHERE status = 'running'"
-        ))
-        .execute(&mut *tx)
-        .await?;
-            // Nothing resumes a crashed campaign, so its runs that never started would wait forever:
-            // say what happened to them.
-            sqlx::query(sqlf!(
-                self,
-                "UPDATE runs SET status = 'cancelled', error = 'interrupted before it started', \
-               finished_at = {NOW} \
-             WHERE status = 'queued' AND campaign_id IN \
-               (SELECT id FROM campaigns WHERE status = 'failed' AND error = 'interrupted')"
-            ))
-            .execute(&mut *tx)
-            .await?;
-            tx.commit().await?;
-            Ok(runs.rows_affected())
-        })
-    }
-
     /// SQLite's `PRAGMA integrity_check`: `Ok(())` when the file is sound, else the problems
     /// found. PostgreSQL keeps its own checks (and checksums); there this is `Ok(())`.
     pub async fn integrity_check(&self) -> Result<(), StoreError> {
@@ -528,9 +498,11 @@ macro_rules! insert_run {
             let run: &NewRun<'_> = $run;
             let values = serde_json::to_string(run.sweep_values)?;
             let spec = serde_json::to_string(run.run_spec)?;
+            let requires = serde_json::to_string(&run.route.requires)?;
             let sql = $dialect.translate(
-                "INSERT INTO runs (campaign_id, ordinal, label, sweep_values, run_spec, seed, link) \
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7) RETURNING id",
+                "INSERT INTO runs (campaign_id, ordinal, label, sweep_values, run_spec, seed, link, \
+                   requires, device, exclusive, lockstep) \
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11) RETURNING id",
             );
             let result = sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(sql))
                 .bind(run.campaign_id)
@@ -540,6 +512,10 @@ macro_rules! insert_run {
                 .bind(spec)
                 .bind(run.seed as i64)
                 .bind(run.link)
+                .bind(requires)
+                .bind(run.route.device.as_deref())
+                .bind(run.route.exclusive)
+                .bind(run.route.lockstep)
                 .fetch_one(&mut **$tx)
                 .await;
             match result {

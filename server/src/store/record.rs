@@ -11,7 +11,7 @@ use serde_json::Value;
 pub const TIME_CHANNEL: &str = "t";
 
 /// A run's end with a result: the run row, its metric values and its verdicts.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunRecord {
     /// `completed`, `link_lost` or `interrupted` (an `error` run has no result: `fail_run`).
     pub status: RunStatus,
@@ -37,7 +37,7 @@ pub struct RunRecord {
 }
 
 /// One criterion's verdict, as stored and served.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VerdictRecord {
     pub metric: String,
     /// The comparison, as its symbol (`<=`, `==`, ...).
@@ -47,7 +47,7 @@ pub struct VerdictRecord {
     pub value: Option<f64>,
     pub passed: bool,
     /// The time window the criterion judged, as JSON; none (and left out) for the whole run.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window: Option<Value>,
     pub message: String,
 }

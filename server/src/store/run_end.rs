@@ -8,6 +8,18 @@ impl Store {
     /// went in before, chunk by chunk ([`Store::append_chunk`]). Only a queued or running run
     /// can finish: a stored result is never rewritten (Invalid).
     pub async fn finish_run(&self, id: RunId, record: &RunRecord) -> Result<(), StoreError> {
+        self.finish_run_as(id, None, record).await
+    }
+
+    /// [`Store::finish_run`] for the holder of the run's lease: with `owner` set, a run whose
+    /// lease `owner` does not hold (it lapsed and went to another rig) is not touched
+    /// (Invalid), so a rig that was given up on cannot overwrite the run's new life.
+    pub async fn finish_run_as(
+        &self,
+        id: RunId,
+        owner: Option<&str>,
+        record: &RunRecord,
+    ) -> Result<(), StoreError> {
         let status = record.status;
         if !matches!(
             status,
@@ -28,7 +40,8 @@ impl Store {
                protocol_version = ?9, metrics = ?10, timing = ?11, realtime = ?12, dut_reports = ?13, \
                error = ?14, invalid = ?15, budget = ?16, host = ?17, \
                started_at = coalesce(started_at, {NOW}), finished_at = {NOW} \
-             WHERE id = ?1 AND status IN ('queued', 'running')"
+             WHERE id = ?1 AND status IN ('queued', 'running') \
+               AND (?18 IS NULL OR lease_owner = ?18)"
         ))
         .bind(id)
         .bind(status.as_str())
@@ -47,6 +60,7 @@ impl Store {
         .bind(record.invalid.as_deref())
         .bind(json_text(&record.budget)?)
         .bind(json_text(&record.host)?)
+        .bind(owner)
         .execute(&mut *tx)
         .await?;
             if done.rows_affected() != 1 {
@@ -96,27 +110,51 @@ impl Store {
             }
             tx.commit().await?;
             self.checkpoint_in_background();
+            self.settle_after_end(id).await;
             Ok(())
         })
     }
 
     /// A run that could not be carried out (no DUT, refused handshake, ...): `error`, no data.
     pub async fn fail_run(&self, id: RunId, error: &str) -> Result<(), StoreError> {
+        self.fail_run_as(id, None, error).await
+    }
+
+    /// [`Store::fail_run`] for the holder of the run's lease (see [`Store::finish_run_as`]).
+    pub async fn fail_run_as(
+        &self,
+        id: RunId,
+        owner: Option<&str>,
+        error: &str,
+    ) -> Result<(), StoreError> {
         let done = self
             .using_reserve(|| async {
                 on_pool!(self, writer, |pool| Ok(sqlx::query(sqlf!(
                     self,
                     "UPDATE runs SET status = 'error', error = ?2, finished_at = {NOW} \
-             WHERE id = ?1 AND status IN ('queued', 'running')"
+             WHERE id = ?1 AND status IN ('queued', 'running') \
+               AND (?3 IS NULL OR lease_owner = ?3)"
                 ))
                 .bind(id)
                 .bind(error)
+                .bind(owner)
                 .execute(pool)
                 .await?
                 .rows_affected()))
             })
             .await?;
-        self.transition_checked(id, done, RunStatus::Error).await
+        self.transition_checked(id, done, RunStatus::Error).await?;
+        self.settle_after_end(id).await;
+        Ok(())
+    }
+
+    /// After a run's end is stored: its campaign ends if that was its last run. The end is
+    /// stored whatever happens here (a caller retrying it would be refused), so a failure is
+    /// only logged; the queue's maintenance settles the campaign on its next round.
+    async fn settle_after_end(&self, id: RunId) {
+        if let Err(e) = self.settle_campaigns().await {
+            eprintln!("wiprig: run {id}: its campaign's end is left to the next round: {e}");
+        }
     }
 }
 

@@ -14,6 +14,17 @@ pub(super) const NOW: &str = "\u{1}now\u{1}";
 /// commas.
 pub(super) const FIRMWARE_LIST: &str = "\u{1}firmwares\u{1}";
 
+/// The current time in milliseconds since the Unix epoch, by the database's clock: leases are
+/// compared with it, so replicas and agents on hosts whose clocks disagree still agree on
+/// which lease has expired.
+pub(super) const NOW_MS: &str = "\u{1}now_ms\u{1}";
+
+/// After a `SELECT` of queue rows in a write transaction: PostgreSQL locks the rows it
+/// returns and skips rows another transaction holds (`FOR UPDATE SKIP LOCKED`), so concurrent
+/// claimers never wait on each other nor take the same run; SQLite needs nothing, its write
+/// transaction already excludes every other writer.
+pub(super) const FOR_UPDATE: &str = "\u{1}for_update\u{1}";
+
 /// Which SQL a backend speaks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Dialect {
@@ -24,17 +35,25 @@ pub enum Dialect {
 impl Dialect {
     /// `text` (SQLite syntax with the markers above) as this backend runs it.
     pub(super) fn translate(self, text: &str) -> String {
-        let (now, firmwares) = match self {
+        let (now, firmwares, now_ms, for_update) = match self {
             Dialect::Sqlite => (
                 "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
                 "group_concat(DISTINCT r.firmware_name || ' ' || r.firmware_version)",
+                "CAST((julianday('now') - 2440587.5) * 86400000.0 AS INTEGER)",
+                "",
             ),
             Dialect::Postgres => (
                 "to_char(clock_timestamp() AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"')",
                 "string_agg(DISTINCT r.firmware_name || ' ' || r.firmware_version, ',')",
+                "CAST(floor(extract(epoch FROM clock_timestamp()) * 1000) AS BIGINT)",
+                " FOR UPDATE SKIP LOCKED",
             ),
         };
-        let text = text.replace(NOW, now).replace(FIRMWARE_LIST, firmwares);
+        let text = text
+            .replace(NOW, now)
+            .replace(FIRMWARE_LIST, firmwares)
+            .replace(NOW_MS, now_ms)
+            .replace(FOR_UPDATE, for_update);
         match self {
             Dialect::Sqlite => text,
             Dialect::Postgres => numbered_dollars(&text),

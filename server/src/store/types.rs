@@ -150,10 +150,36 @@ pub struct NewRun<'a> {
     pub run_spec: &'a Value,
     pub seed: u64,
     pub link: &'a str,
+    /// Which rigs may run it.
+    pub route: &'a RunRoute,
+}
+
+/// Which rigs may run a run: the tags they must all have, the serial device they must own,
+/// whether it needs a rig to itself (real time, or a serial port), and whether it is lockstep
+/// (deterministic, so safe to run again when its rig dies).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct RunRoute {
+    pub requires: Vec<String>,
+    pub device: Option<String>,
+    pub exclusive: bool,
+    pub lockstep: bool,
+}
+
+impl RunRoute {
+    /// A lockstep run any rig may take.
+    pub fn any_lockstep() -> &'static RunRoute {
+        static ANY: RunRoute = RunRoute {
+            requires: Vec::new(),
+            device: None,
+            exclusive: false,
+            lockstep: true,
+        };
+        &ANY
+    }
 }
 
 /// The DUT of a run as its HelloAck named it.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct StoredFirmware {
     pub name: String,
     pub version: String,
@@ -195,6 +221,12 @@ pub struct RunRow {
     pub error: Option<String>,
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
+    /// Where it ran (or runs): a rig agent's name, or `local` for a server's own worker.
+    pub rig: Option<String>,
+    /// How many times it was handed to a rig (a lockstep run whose rig died goes again).
+    pub attempts: u32,
+    /// The tags a rig must have to run it.
+    pub requires: Value,
 }
 
 #[derive(FromRow)]
@@ -277,6 +309,9 @@ pub(super) struct RunRaw {
     invalid: Option<String>,
     budget: Option<String>,
     host: Option<String>,
+    rig: Option<String>,
+    attempts: i64,
+    requires: String,
 }
 
 pub(super) fn corrupt_status(s: &str) -> StoreError {
@@ -341,6 +376,9 @@ impl RunRaw {
             error: self.error,
             started_at: self.started_at,
             finished_at: self.finished_at,
+            rig: self.rig,
+            attempts: self.attempts as u32,
+            requires: serde_json::from_str(&self.requires)?,
         })
     }
 }

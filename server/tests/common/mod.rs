@@ -2,6 +2,7 @@
 //! an ephemeral port with a temporary SQLite file, spoken to over plain HTTP/1.1.
 #![allow(dead_code)] // each test file uses its own part
 
+pub mod backends;
 pub mod postgres;
 
 use std::io::{BufRead, BufReader, Read, Write};
@@ -364,4 +365,36 @@ pub fn stored_samples(server: &Server, run: i64) -> u64 {
     );
     assert_eq!(status, 200, "{v}");
     v["samples"].as_u64().unwrap()
+}
+
+/// What a campaign's runs gave, run by run: label, status, verdict, metrics, criteria, and the
+/// full-rate series as CSV (every channel, shortest round-trip text: bit for bit), as its
+/// table rows (the response is chunked) and a digest of them.
+pub fn outcome(server: &Server, done: &serde_json::Value) -> Vec<serde_json::Value> {
+    (done["runs"].as_array().unwrap().iter())
+        .map(|r| {
+            let id = r["id"].as_i64().unwrap();
+            let (status, run) = server.json("GET", &format!("/api/runs/{id}"), None);
+            assert_eq!(status, 200, "{run}");
+            let (status, csv) = server.request("GET", &format!("/api/runs/{id}/series.csv"), None);
+            assert_eq!(status, 200);
+            let rows: Vec<&str> = csv
+                .lines()
+                .filter(|l| l.matches(',').count() == 11)
+                .collect();
+            let digest = rows.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, row| {
+                row.bytes()
+                    .fold(h, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
+            });
+            serde_json::json!({
+                "label": run["run"]["label"],
+                "status": run["run"]["status"],
+                "verdict": run["run"]["verdict"],
+                "metrics": run["run"]["metrics"],
+                "criteria": run["criteria"],
+                "csv_rows": rows.len(),
+                "csv_digest": digest,
+            })
+        })
+        .collect()
 }
