@@ -35,6 +35,10 @@ impl Server {
             workers,
             ..ServerConfig::default()
         };
+        Self::start_with(store, config).await
+    }
+
+    pub async fn start_with(store: Store, config: ServerConfig) -> anyhow::Result<Self> {
         let state = AppState::new(store, config);
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;

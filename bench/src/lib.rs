@@ -6,9 +6,12 @@
 //! `peer` (the Python peer in `bench/peer/`, with `--with-peer`), `realtime` (1 kHz and 10 kHz
 //! on the pty link), `store` (persist and fetch one run), `writers` (two campaigns storing at
 //! once: the single writer against a shared pool), `api` (readers against the series
-//! endpoint while a real-time run proceeds), `sweep` (100 lockstep runs on 1 and 2 workers).
+//! endpoint while a real-time run proceeds), `sweep` (100 lockstep runs on 1 and 2 workers),
+//! `fleet` (claim latency from the database's queue, and a sweep's throughput on 1, 2 and 3 rig
+//! agents against one server's own workers).
 
 mod api;
+mod fleet;
 mod http;
 mod lockstep;
 mod peer;
@@ -30,8 +33,8 @@ use wiprig_server::runner::record::{chunk_record, run_record};
 use wiprig_server::store::{ChunkRecord, RunId, RunRecord, Store};
 
 /// Every section, in the order they run.
-pub const SECTIONS: [&str; 7] = [
-    "lockstep", "peer", "realtime", "store", "writers", "api", "sweep",
+pub const SECTIONS: [&str; 8] = [
+    "lockstep", "peer", "realtime", "store", "writers", "api", "sweep", "fleet",
 ];
 
 /// What to measure and how long.
@@ -149,6 +152,10 @@ pub fn run(opts: &Options) -> anyhow::Result<Report> {
     if opts.wants("sweep") {
         opts.say("sweep: 100 lockstep runs on 1 and 2 workers");
         report.extend(sweep::measure(opts)?);
+    }
+    if opts.wants("fleet") {
+        opts.say("fleet: claim latency, and a sweep on 1, 2 and 3 agents");
+        report.extend(fleet::measure(opts)?);
     }
     Ok(report)
 }

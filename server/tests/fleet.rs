@@ -110,28 +110,32 @@ fn two_replicas_and_three_agents_run_a_sweep_as_one_process_would_through_kills(
     let id = submit(&a, SWEEP);
 
     // Mid-campaign: kill -9 an agent holding a run, and the replica the campaign came in on.
+    // The agent is frozen first (SIGSTOP), so the run it holds is the one it dies with.
     let deadline = Instant::now() + Duration::from_secs(120);
+    let rig1 = agents[0].0.id() as i32;
     let killed_run = loop {
         let (_, v) = b.json("GET", &format!("/api/campaigns/{id}"), None);
         let runs = v["runs"].as_array().cloned().unwrap_or_default();
         let done = runs.iter().filter(|r| r["status"] == "completed").count();
-        let held = runs
-            .iter()
-            .find(|r| r["status"] == "running" && r["rig"] == "rig-1");
         let rig1_done = runs
             .iter()
             .any(|r| r["status"] == "completed" && r["rig"] == "rig-1");
-        if let (Some(run), true, true) = (held, done >= 3, rig1_done) {
-            break run["id"].as_i64().unwrap();
+        if done >= 3 && rig1_done {
+            unsafe { libc::kill(rig1, libc::SIGSTOP) };
+            // Whatever it had in flight lands, or never does.
+            std::thread::sleep(Duration::from_millis(300));
+            let (_, v) = b.json("GET", &format!("/api/campaigns/{id}"), None);
+            let held = (v["runs"].as_array().unwrap().iter())
+                .find(|r| r["status"] == "running" && r["rig"] == "rig-1")
+                .map(|r| r["id"].as_i64().unwrap());
+            if let Some(run) = held {
+                break run;
+            }
+            unsafe { libc::kill(rig1, libc::SIGCONT) };
         }
         assert!(Instant::now() < deadline, "no moment to kill: {v}");
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(Duration::from_millis(5));
     };
-    agents[0].0.kill().unwrap();
-    agents[0].0.wait().unwrap();
-    a.child.kill().unwrap();
-    a.child.wait().unwrap();
-
     // The other replica carries on: the agents reconnect to it, the lapsed run goes again.
     let done = wait_done(&b, id);
     assert_eq!(done["campaign"]["status"], "completed", "{done}");

@@ -203,7 +203,7 @@ async fn lapsed_leases_requeue_lockstep_runs_up_to_the_cap_and_interrupt_real_ti
     for attempt in 1..=3u32 {
         let run = store.claim_run(&short("agent:a:1")).await.unwrap().unwrap();
         assert_eq!((run.id, run.attempts), (ids[0], attempt));
-        assert!(run.exclusive == false);
+        assert!(!run.exclusive);
         if attempt > 1 {
             // The earlier holder's partial series went when it was claimed again.
             assert_eq!(store.series_bytes(ids[0]).await.unwrap(), 0);

@@ -5,7 +5,6 @@ mod common;
 
 use common::backends::{TestDb, count};
 
-use std::path::PathBuf;
 use std::time::Instant;
 use wiprig_server::rig::campaign::{CollectedRun, run_all};
 use wiprig_server::rig::link::{LinkKind, SerialDevices};

@@ -28,6 +28,9 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
+/// What stops [`run`] (passed in: the binary cancels it on Ctrl-C, a bench or a test when done).
+pub use tokio_util::sync::CancellationToken as Shutdown;
+
 /// What the agent is.
 #[derive(Debug, Clone)]
 pub struct AgentSetup {

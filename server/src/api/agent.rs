@@ -192,6 +192,7 @@ pub(super) async fn renew(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub(super) struct ChunkParams {
     /// The chunk's index in the run.
     index: usize,

@@ -233,13 +233,16 @@ impl Runner {
         }
     }
 
-    /// Renews run `id`'s lease until aborted. When renewal fails for longer than the lease
-    /// (the database unreachable) or finds the lease gone, the run is stopped and marked
-    /// `lost`.
+    /// Renews run `id`'s lease until aborted. When the lease is found gone (it lapsed and the
+    /// run went to another rig) the run is stopped and marked `lost`. A renewal the database
+    /// refuses (busy, full) is only retried: every other replica's writes fail the same way
+    /// meanwhile, and should another one take the run anyway, this server's end of it is
+    /// refused (it no longer holds the lease) rather than stored twice.
     async fn renew(self, id: RunId, stop: Arc<AtomicBool>, lost: Arc<AtomicBool>) {
         let lease = self.inner.config.lease;
         let every = renew_every(lease);
-        let mut renewed = tokio::time::Instant::now();
+        // When renewals began to fail, and whether that was logged.
+        let mut failing: Option<(tokio::time::Instant, bool)> = None;
         loop {
             tokio::time::sleep(every).await;
             match self
@@ -248,14 +251,20 @@ impl Runner {
                 .renew_lease(id, &self.inner.owner, lease.as_millis() as i64)
                 .await
             {
-                Ok(true) => renewed = tokio::time::Instant::now(),
+                Ok(true) => failing = None,
                 Ok(false) => break,
-                Err(e) if renewed.elapsed() < lease => {
-                    eprintln!("wiprig: run {id}: lease not renewed yet: {e}");
-                }
                 Err(e) => {
-                    eprintln!("wiprig: run {id}: lease not renewed for {lease:?}: {e}");
-                    break;
+                    // The write that failed is logged where it matters (the run's chunks and
+                    // end); the lease only once it may have lapsed for others to see.
+                    let (since, logged) =
+                        failing.get_or_insert((tokio::time::Instant::now(), false));
+                    if !*logged && since.elapsed() >= lease {
+                        eprintln!(
+                            "wiprig: run {id}: lease not renewed for {lease:?} ({e}); another rig \
+                             may take the run, and this one's end would then be refused"
+                        );
+                        *logged = true;
+                    }
                 }
             }
         }
