@@ -136,6 +136,11 @@ fn two_replicas_and_three_agents_run_a_sweep_as_one_process_would_through_kills(
         assert!(Instant::now() < deadline, "no moment to kill: {v}");
         std::thread::sleep(Duration::from_millis(5));
     };
+    agents[0].0.kill().unwrap();
+    agents[0].0.wait().unwrap();
+    a.child.kill().unwrap();
+    a.child.wait().unwrap();
+
     // The other replica carries on: the agents reconnect to it, the lapsed run goes again.
     let done = wait_done(&b, id);
     assert_eq!(done["campaign"]["status"], "completed", "{done}");
