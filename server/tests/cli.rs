@@ -272,6 +272,10 @@ fn run_a_preset_exits_0_and_writes_json_and_junit() {
     let runs = v["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 2);
     assert!(runs.iter().all(|r| r["verdict"] == "pass"));
+    assert!(
+        runs.iter().all(|r| r["rig"] == "local"),
+        "where each run ran"
+    );
     assert!(runs[1]["metrics"]["max_tilt_rad"].as_f64().unwrap() <= 0.35);
     assert_eq!(runs[1]["criteria"][0]["metric"], "tilt_bound_held");
     let xml = std::fs::read_to_string(&junit).unwrap();

@@ -3,7 +3,6 @@
 
 use super::openapi::{Created, ErrorBody};
 use super::{ApiError, AppState};
-use crate::config::ServerConfig;
 use crate::rig::link::LinkKind;
 use crate::rig::plan::Plan;
 use crate::rig::presets;
@@ -128,7 +127,7 @@ async fn start(
         });
     }
     let mut spec = spec;
-    resolve_serial(&state.config, &mut spec.link)?;
+    resolve_serial(state, &mut spec.link).await?;
     // Validated, limited, budgeted and expanded once: a bad sweep point, a link that cannot
     // carry the loop or a run over the limits is a 400 now, not a failed run later.
     let plan = Plan::build(spec, &state.config.limits.plan_limits())?;
@@ -150,19 +149,30 @@ async fn start(
     ))
 }
 
-/// A serial link may only name a device of the config's allowlist (by name or exact path). It
-/// is rewritten to the allowlist's name, which the link opens through the device table
+/// A serial link may only name a device of the config's allowlist (by name or exact path), or
+/// a device a registered rig agent has (by name: its runs then go to that agent). A local one is
+/// rewritten to the allowlist's name, which the link opens through the device table
 /// [`AppState::new`](super::AppState::new) registered: a request can never open an arbitrary
 /// device, and the stored spec, the run records and their errors show the name, not the path
 /// (they are readable without a token).
-fn resolve_serial(config: &ServerConfig, link: &mut LinkKind) -> Result<(), ApiError> {
-    if let LinkKind::Serial { path, baud } = link {
-        let device = config
-            .serial_device(path, *baud)
-            .map_err(|e| ApiError::bad_request("link", e))?;
+async fn resolve_serial(state: &AppState, link: &mut LinkKind) -> Result<(), ApiError> {
+    let LinkKind::Serial { path, baud } = link else {
+        return Ok(());
+    };
+    let local = state.config.serial_device(path, *baud);
+    if let Ok(device) = &local {
         path.clone_from(&device.name);
+        return Ok(());
     }
-    Ok(())
+    let agents = state.store.list_agents().await?;
+    if agents.iter().any(|a| a.info.devices.contains(path)) {
+        return Ok(());
+    }
+    let reason = local.err().unwrap_or_default();
+    Err(ApiError::bad_request(
+        "link",
+        format!("{reason}; no registered rig agent has a device `{path}` either"),
+    ))
 }
 
 /// The campaign a path names: 400 for an id that is not a number, 404 for an unknown one.

@@ -28,6 +28,9 @@ const QUEUED_POLL: Duration = Duration::from_millis(200);
 /// of viewers of a queued run load the database the runs write to. A run that starts and ends
 /// between two checks is seen ended within a second.
 const STORE_POLL_EVERY: u32 = 5;
+/// How long a stream of a running run may go without an event before it asks the store
+/// whether the run is still running.
+const QUIET_CHECK: Duration = Duration::from_secs(2);
 
 #[utoipa::path(get, path = "/api/runs/{id}/live", tag = "runs",
     params(("id" = i64, Path, description = "Run id")),
@@ -113,7 +116,20 @@ async fn stream_run(state: &AppState, id: RunId, first: RunStatus, tx: &Tx) {
         }
     };
     loop {
-        match events.recv().await {
+        // A run carried out elsewhere whose end never arrives here (its replica died before
+        // relaying it) is seen ended in the store: a quiet stream checks it every so often.
+        let event = match tokio::time::timeout(QUIET_CHECK, events.recv()).await {
+            Ok(event) => event,
+            Err(_) => match state.store.get_run(id).await {
+                Ok(Some(run)) if !matches!(run.status, RunStatus::Queued | RunStatus::Running) => {
+                    let _ = send("end", json!({"status": run.status})).await;
+                    return;
+                }
+                Ok(Some(_)) => continue,
+                _ => return,
+            },
+        };
+        match event {
             Ok(LiveEvent::Samples(rows)) => {
                 let rows: Vec<&[f64]> = rows.iter().map(|r| r.0.as_slice()).collect();
                 if !send("samples", json!({"channels": CHANNELS, "rows": rows})).await {

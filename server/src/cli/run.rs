@@ -228,8 +228,10 @@ fn results_json(spec: &CampaignSpec, results: &[PlannedResult]) -> serde_json::V
                 "budget": r.budget,
                 "seed": r.seed,
                 "link": r.link,
+                // Where it ran, as a server's runs say it: `wiprig run` runs on this host.
+                "rig": "local",
             }),
-            Err(e) => json!({"name": format!("{}/{}", spec.name, plan.label), "scenario": plan.label, "sweep": plan.values, "verdict": "error", "error": e.to_string()}),
+            Err(e) => json!({"name": format!("{}/{}", spec.name, plan.label), "scenario": plan.label, "sweep": plan.values, "verdict": "error", "error": e.to_string(), "rig": "local"}),
         })
         .collect();
     json!({"campaign": spec, "runs": runs})

@@ -51,7 +51,12 @@ impl Runner {
                 .spawn(async move { runner.dispatch().await });
         }
         if let Some(pool) = self.inner.store.postgres_pool() {
-            super::live_relay::start(&self.inner.live, pool.clone(), self.inner.owner.clone());
+            super::live_relay::start(
+                &self.inner.live,
+                pool.clone(),
+                self.inner.owner.clone(),
+                self.inner.queue_changed.clone(),
+            );
         }
         let runner = self.clone();
         // Not tracked: the upkeep has nothing to finish at shutdown.

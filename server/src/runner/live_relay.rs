@@ -1,4 +1,6 @@
-//! Live rows between replicas, over PostgreSQL's LISTEN/NOTIFY: every replica relays the
+//! Replicas tell each other over PostgreSQL's LISTEN/NOTIFY: that the queue has work (channel
+//! `wiprig_queue`, so a campaign stored on one replica wakes the others' workers and agents'
+//! long polls at once instead of at their next poll), and live rows. Every replica relays the
 //! events of the runs it carries out or is sent by an agent, and delivers the other replicas'
 //! to its own viewers. So a viewer on any replica sees a run wherever it runs, one batch (a
 //! fifth of a second) behind. NOTIFY is not stored: a replica that is down misses rows, never
@@ -13,6 +15,8 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 
 const CHANNEL: &str = "wiprig_live";
+/// Says the queue may have work; the payload is the sender's origin.
+pub const QUEUE_CHANNEL: &str = "wiprig_queue";
 /// PostgreSQL refuses a NOTIFY payload of 8000 bytes or more; batches are split below that.
 const MAX_PAYLOAD: usize = 7000;
 
@@ -27,12 +31,27 @@ struct Message {
     end: Option<String>,
 }
 
-/// Starts relaying `hub`'s events through `pool` and delivering the other replicas'.
-pub fn start(hub: &LiveHub, pool: sqlx::PgPool, origin: String) {
+/// Starts relaying `hub`'s events through `pool`, delivering the other replicas', and bumping
+/// `queue_changed` when another replica says the queue has work.
+pub fn start(
+    hub: &LiveHub,
+    pool: sqlx::PgPool,
+    origin: String,
+    queue_changed: tokio::sync::watch::Sender<u64>,
+) {
     let (tx, rx) = mpsc::unbounded_channel();
     hub.relay_to(tx);
     tokio::spawn(send(pool.clone(), origin.clone(), rx));
-    tokio::spawn(listen(hub.clone(), pool, origin));
+    tokio::spawn(listen(hub.clone(), pool, origin, queue_changed));
+}
+
+/// Tells the other replicas the queue may have work (best effort: they poll anyway).
+pub async fn announce_work(pool: &sqlx::PgPool, origin: &str) {
+    let _ = sqlx::query("SELECT pg_notify($1, $2)")
+        .bind(QUEUE_CHANNEL)
+        .bind(origin)
+        .execute(pool)
+        .await;
 }
 
 fn payloads(origin: &str, run: RunId, event: &LiveEvent) -> Vec<String> {
@@ -83,7 +102,12 @@ async fn send(
     }
 }
 
-async fn listen(hub: LiveHub, pool: sqlx::PgPool, origin: String) {
+async fn listen(
+    hub: LiveHub,
+    pool: sqlx::PgPool,
+    origin: String,
+    queue_changed: tokio::sync::watch::Sender<u64>,
+) {
     loop {
         let mut listener = match sqlx::postgres::PgListener::connect_with(&pool).await {
             Ok(l) => l,
@@ -93,13 +117,18 @@ async fn listen(hub: LiveHub, pool: sqlx::PgPool, origin: String) {
                 continue;
             }
         };
-        if let Err(e) = listener.listen(CHANNEL).await {
+        if let Err(e) = listener.listen_all([CHANNEL, QUEUE_CHANNEL]).await {
             eprintln!("wiprig: live relay: cannot listen: {e}; retrying");
             tokio::time::sleep(Duration::from_secs(1)).await;
             continue;
         }
         loop {
             match listener.recv().await {
+                Ok(n) if n.channel() == QUEUE_CHANNEL => {
+                    if n.payload() != origin {
+                        queue_changed.send_modify(|k| *k = k.wrapping_add(1));
+                    }
+                }
                 Ok(n) => {
                     let Ok(m) = serde_json::from_str::<Message>(n.payload()) else {
                         continue;

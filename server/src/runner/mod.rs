@@ -131,6 +131,13 @@ impl Runner {
         self.inner
             .queue_changed
             .send_modify(|n| *n = n.wrapping_add(1));
+        // On PostgreSQL every other replica too (their workers and agents' long polls).
+        if let Some(pool) = self.inner.store.postgres_pool()
+            && tokio::runtime::Handle::try_current().is_ok()
+        {
+            let (pool, origin) = (pool.clone(), self.inner.owner.clone());
+            tokio::spawn(async move { live_relay::announce_work(&pool, &origin).await });
+        }
     }
 
     /// A receiver that sees [`Runner::wake`].

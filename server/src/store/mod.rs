@@ -87,6 +87,7 @@ mod record;
 mod run_end;
 mod series;
 mod sql;
+pub mod throwaway;
 mod types;
 
 pub use agents::{AgentInfo, AgentRow};

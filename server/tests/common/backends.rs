@@ -12,7 +12,7 @@ pub enum TestDb {
         path: PathBuf,
     },
     Postgres {
-        cluster: super::postgres::PgCluster,
+        cluster: super::postgres::ThrowawayCluster,
         url: String,
     },
 }
@@ -81,11 +81,11 @@ pub async fn count(store: &Store, sql: &str, id: Option<i64>) -> i64 {
 macro_rules! on_both_backends {
     ($($name:ident),* $(,)?) => {$(
         mod $name {
-            #[tokio::test]
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn sqlite() {
                 super::$name(super::TestDb::sqlite(stringify!($name))).await
             }
-            #[tokio::test]
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn postgres() {
                 super::$name(super::TestDb::postgres(stringify!($name))).await
             }
