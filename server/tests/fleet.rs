@@ -40,8 +40,12 @@ impl Drop for Agent {
     }
 }
 
-/// `wiprig agent` with both replicas, its stderr drained (so it never blocks on a full pipe).
+/// `wiprig agent` with `servers`, its stderr drained (so it never blocks on a full pipe).
 fn agent(servers: &[&Server], name: &str, tags: &str) -> Agent {
+    agent_with(servers, name, tags, &[])
+}
+
+fn agent_with(servers: &[&Server], name: &str, tags: &str, args: &[&str]) -> Agent {
     let urls: Vec<String> = servers
         .iter()
         .map(|s| format!("http://{}", s.addr))
@@ -49,6 +53,7 @@ fn agent(servers: &[&Server], name: &str, tags: &str) -> Agent {
     let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
         .args(["agent", "--server", &urls.join(","), "--token", AGENT_TOKEN])
         .args(["--name", name, "--tags", tags])
+        .args(args)
         .stderr(Stdio::piped())
         .stdout(Stdio::null())
         .spawn()
@@ -205,7 +210,47 @@ fn tags_route_runs_real_time_runs_on_a_dead_agent_end_interrupted_and_agents_nee
     let b = replica(&url, "fleet-rt-b");
     let plain = agent(&[&a], "plain", "lab");
     let mut rt = agent(&[&a], "timer", "lab,rt");
-    wait_rigs(&b, 2);
+    // A host with a serial device (one that is not plugged in: the run errors opening it,
+    // where the routing is what is tested).
+    let board_config = temp_config(
+        "fleet-board",
+        "[[serial]]\nname = \"board\"\npath = \"/dev/wiprig-fleet-no-such-tty\"\n",
+    );
+    let board = agent_with(
+        &[&b],
+        "board-host",
+        "lab",
+        &["--config", board_config.to_str().unwrap()],
+    );
+    wait_rigs(&b, 3);
+
+    // `serial:NAME` goes to the agent that has device NAME; a name no rig has is a 400.
+    let serial = submit(
+        &a,
+        r#"{"spec": {"name": "board", "link": "serial:board@460800",
+            "scenarios": [{"name": "stand", "duration_s": 1}]}}"#,
+    );
+    let done = wait_done(&b, serial);
+    assert_eq!(done["runs"][0]["rig"], "board-host", "{done}");
+    assert!(
+        done["runs"][0]["error"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("board"),
+        "{done}"
+    );
+    let (status, v) = authed(
+        &a,
+        "POST",
+        "/api/campaigns",
+        r#"{"spec": {"name": "ghost", "link": "serial:ghost@460800",
+            "scenarios": [{"name": "stand", "duration_s": 1}]}}"#,
+    );
+    assert_eq!(
+        (status, v["error"]["field"].as_str()),
+        (400, Some("link")),
+        "{v}"
+    );
 
     // Security: the agent routes take the agent token only; a report needs the lease.
     let register = r#"{"name": "intruder", "tags": [], "devices": [], "links": [], "firmwares": [], "host": null, "version": "0.1.0"}"#;
@@ -300,5 +345,5 @@ fn tags_route_runs_real_time_runs_on_a_dead_agent_end_interrupted_and_agents_nee
             .any(|r| r["name"] == "plain" && r["state"] == "idle"),
         "{rigs}"
     );
-    drop(plain);
+    drop((plain, board));
 }

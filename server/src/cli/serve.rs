@@ -22,7 +22,8 @@ pub struct ServeArgs {
     /// or a PostgreSQL URL (`postgres://USER@HOST:PORT/DB`), migrated on first start.
     #[arg(long)]
     db: Option<String>,
-    /// Lockstep runs at once [default: the number of cores].
+    /// Lockstep runs at once [default: the number of cores]; 0 makes this server a coordinator
+    /// that runs nothing itself (rig agents and other replicas run its campaigns).
     #[arg(long)]
     workers: Option<usize>,
     /// Seconds per rate of the host's real-time check at start (0: skip it) [default: 0.25].

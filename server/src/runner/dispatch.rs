@@ -19,6 +19,8 @@ use tokio::sync::mpsc;
 pub const QUEUE_POLL: Duration = Duration::from_millis(200);
 /// How often the upkeep looks for lapsed leases and campaigns to settle.
 const UPKEEP_EVERY: Duration = Duration::from_millis(500);
+/// Every how many upkeep rounds campaigns are settled regardless.
+const SETTLE_EVERY_ROUNDS: u32 = 10;
 
 /// A name for this process unlikely to repeat: its pid and start time.
 pub(super) fn process_id() -> String {
@@ -132,8 +134,15 @@ impl Runner {
     /// Lapsed leases and campaigns to settle, twice a second, on every replica.
     async fn upkeep(&self) {
         let mut last_error: Option<std::time::Instant> = None;
+        let mut round = 0u32;
         loop {
             let store = &self.inner.store;
+            round = round.wrapping_add(1);
+            // Campaigns settle when their last run ends; this catches one whose settling was
+            // lost (a crash between the run's end and it), every few seconds.
+            if round.is_multiple_of(SETTLE_EVERY_ROUNDS) {
+                let _ = store.settle_campaigns().await;
+            }
             match store.expire_leases(self.inner.config.max_attempts).await {
                 Ok(expired) => {
                     for id in &expired.requeued {

@@ -244,6 +244,20 @@ impl Store {
     /// `max_attempts` goes back in the queue, one with that many ends `error`, a real-time or
     /// serial run ends `interrupted`. Then settles the campaigns that are done.
     pub async fn expire_leases(&self, max_attempts: u32) -> Result<Expired, StoreError> {
+        // Looked for with a read first: every replica does this twice a second, and a write
+        // transaction each time would take SQLite's write lock for nothing.
+        let any: Option<i64> = on_pool!(self, reader, |pool| {
+            sqlx::query_scalar(sqlf!(
+                self,
+                "SELECT id FROM runs WHERE status = 'running' AND lease_expires_ms < {NOW_MS} \
+                 LIMIT 1"
+            ))
+            .fetch_optional(pool)
+            .await?
+        });
+        if any.is_none() {
+            return Ok(Expired::default());
+        }
         let expired = in_write_tx!(self, |tx| {
             let lapsed: Vec<LapsedRaw> = sqlx::query_as(sqlf!(
                 self,
