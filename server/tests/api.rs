@@ -581,6 +581,27 @@ fn kill_9_mid_campaign_then_restart_reruns_the_lockstep_runs_it_held_and_keeps_f
     server.child.kill().unwrap(); // SIGKILL: no shutdown path runs
     server.child.wait().unwrap();
     drop(server);
+    // What the dead server held, read from its file (a run can end between a snapshot over
+    // HTTP and the kill).
+    let was_running: Vec<i64> = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(async {
+            let store = wiprig_server::store::Store::open(db.to_str().unwrap())
+                .await
+                .unwrap();
+            let runs = store.list_runs(id).await.unwrap();
+            store.close().await;
+            (runs.iter())
+                .filter(|r| r.status == wiprig_server::store::RunStatus::Running)
+                .map(|r| r.id)
+                .collect()
+        });
+    assert!(
+        !was_running.is_empty(),
+        "some runs were running at the kill"
+    );
 
     // The runs that were running are lockstep: their leases lapse at the restart and they go
     // back in the queue, which the restarted server takes up; the campaign completes.
@@ -589,13 +610,6 @@ fn kill_9_mid_campaign_then_restart_reruns_the_lockstep_runs_it_held_and_keeps_f
     assert_eq!(after["campaign"]["status"], "completed", "{after}");
     let runs = after["runs"].as_array().unwrap();
     assert!(runs.iter().all(|r| r["status"] == "completed"), "{runs:?}");
-    let was_running: Vec<i64> = before["runs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|r| r["status"] == "running")
-        .map(|r| r["id"].as_i64().unwrap())
-        .collect();
     for r in runs {
         let again = was_running.contains(&r["id"].as_i64().unwrap());
         assert_eq!(r["attempts"], if again { 2 } else { 1 }, "{r}");

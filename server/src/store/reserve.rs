@@ -59,6 +59,20 @@ impl Reserve {
         if *held {
             return Ok(());
         }
+        // Room for the reserve alone is not room again: the work it would let in needs space
+        // too, and a reserve rewritten into the last free bytes is released again by the next
+        // run end, letting in a campaign that cannot be stored.
+        // A reserve file left by an earlier start is rewritten in place: its bytes count as free.
+        let existing = std::fs::metadata(path).map_or(0, |m| m.len());
+        if let Some(free) = free_bytes(path).map(|f| f + existing)
+            && free < 2 * RESERVE_BYTES as u64
+        {
+            return Err(StoreError::Full(format!(
+                "{} KiB free, less than twice the {} MiB kept for recording run ends",
+                free >> 10,
+                RESERVE_BYTES >> 20
+            )));
+        }
         let written = std::fs::File::create(path).and_then(|mut f| {
             f.write_all(&vec![0u8; RESERVE_BYTES])?;
             f.sync_all()
@@ -105,4 +119,22 @@ impl Reserve {
             Err(_) => false,
         }
     }
+}
+
+/// Bytes an unprivileged writer may still use on the filesystem holding `path`, if known.
+fn free_bytes(path: &std::path::Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = path.parent()?;
+    let dir = if dir.as_os_str().is_empty() {
+        std::path::Path::new(".")
+    } else {
+        dir
+    };
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    let mut stat: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: `c` is a valid NUL-terminated path and `stat` a valid out-pointer.
+    if unsafe { libc::statvfs(c.as_ptr(), &mut stat) } != 0 {
+        return None;
+    }
+    Some(stat.f_bavail as u64 * stat.f_frsize as u64)
 }
