@@ -94,9 +94,9 @@ impl<'a, 'l, 's> RunLoop<'a, 'l, 's> {
 
     /// The end the run's owner asked for, if it asked (checked once per period).
     pub(crate) fn stop_requested(&self, t: f64) -> Option<RunEnd> {
-        self.rec.stop_requested().then(|| RunEnd::Interrupted {
+        self.rec.stop_requested().map(|why| RunEnd::Interrupted {
             at_s: t,
-            reason: "stopped by the server (shutting down)".into(),
+            reason: why.into(),
         })
     }
 

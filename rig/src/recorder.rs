@@ -78,7 +78,7 @@ impl<'s> Recorder<'s> {
     }
 
     /// Whether the run's owner asked it to end now (checked once per period).
-    pub(crate) fn stop_requested(&self) -> bool {
+    pub(crate) fn stop_requested(&self) -> Option<&'static str> {
         self.sink.stop_requested()
     }
 

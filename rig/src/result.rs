@@ -53,7 +53,8 @@ pub enum RunEnd {
         at_s: f64,
         message: String,
     },
-    /// Its owner stopped it (the server shutting down); the data up to `at_s` is kept.
+    /// Its owner stopped it (the server shutting down, its campaign cancelled, ...: `reason`);
+    /// the data up to `at_s` is kept.
     Interrupted {
         at_s: f64,
         reason: String,

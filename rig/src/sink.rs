@@ -45,9 +45,10 @@ impl SeriesChunk {
 /// (a real-time loop among them): they must return at once, never wait. `last_chunk` and
 /// `finish` come after the loop and may take their time.
 pub trait RunSink: Send {
-    /// Checked once per period: `true` ends the run now, as interrupted, its data kept.
-    fn stop_requested(&self) -> bool {
-        false
+    /// Checked once per period: `Some(why)` ends the run now, as interrupted for that reason
+    /// (`"stopped: its campaign was cancelled"`), its data kept.
+    fn stop_requested(&self) -> Option<&'static str> {
+        None
     }
 
     /// Every `1 / LIVE_RATE_HZ` s of run time, the row just recorded.
@@ -116,7 +117,7 @@ impl RunSink for SeriesCollector {
 
 /// A sink for another: `&mut S` is a sink too, so a caller keeps its sink after the run.
 impl<S: RunSink + ?Sized> RunSink for &mut S {
-    fn stop_requested(&self) -> bool {
+    fn stop_requested(&self) -> Option<&'static str> {
         (**self).stop_requested()
     }
     fn live(&mut self, row: &Row) {

@@ -333,6 +333,49 @@ fn tags_route_runs_real_time_runs_on_a_dead_agent_end_interrupted_and_agents_nee
     };
     assert_eq!(v["run"]["status"], "interrupted", "{v}");
     assert!(common::stored_samples(&b, run) >= 8192);
+    // Cancel reaches a real-time run on an agent: it stops at the agent's next renewal,
+    // interrupted with its data so far, and the campaign ends cancelled.
+    let stopped = submit(
+        &a,
+        r#"{"spec": {"name": "rt-cancel", "link": "in-process", "requires": ["lab"],
+            "timing": {"mode": "realtime", "rate_hz": 1000},
+            "scenarios": [{"name": "stand", "duration_s": 30}]}}"#,
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let victim = loop {
+        let (_, v) = b.json("GET", &format!("/api/campaigns/{stopped}"), None);
+        if v["runs"][0]["status"] == "running" {
+            break v["runs"][0]["id"].as_i64().unwrap();
+        }
+        assert!(Instant::now() < deadline, "{v}");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    let (status, v) = authed(&b, "POST", &format!("/api/campaigns/{stopped}/cancel"), "");
+    assert_eq!(status, 202, "{v}");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let v = loop {
+        let (_, v) = b.json("GET", &format!("/api/runs/{victim}"), None);
+        if v["run"]["status"] != "running" {
+            break v;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "cancel did not reach the run: {v}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(v["run"]["status"], "interrupted", "{v}");
+    assert!(
+        v["run"]["error"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("cancelled"),
+        "{v}"
+    );
+    let (_, c) = b.json("GET", &format!("/api/campaigns/{stopped}"), None);
+    assert_eq!(c["campaign"]["status"], "cancelled", "{c}");
+
     // The untagged-enough agent never took either campaign's runs.
     let (_, v) = b.json("GET", &format!("/api/campaigns/{nobody}"), None);
     assert_eq!(v["runs"][0]["status"], "queued", "{v}");

@@ -257,18 +257,16 @@ async fn lapsed_leases_requeue_lockstep_runs_up_to_the_cap_and_interrupt_real_ti
     let (_, more) = campaign(&store, &[RunRoute::any_lockstep().clone()]).await;
     let run = store.claim_run(&short("agent:c:1")).await.unwrap().unwrap();
     assert_eq!(run.id, more[0]);
-    assert!(
-        store
-            .renew_lease(more[0], "agent:c:1", 60_000)
-            .await
-            .unwrap()
-    );
-    assert!(
-        !store
-            .renew_lease(more[0], "agent:z:1", 60_000)
-            .await
-            .unwrap()
-    );
+    let held = store
+        .renew_lease(more[0], "agent:c:1", 60_000)
+        .await
+        .unwrap();
+    assert!(held.held && !held.cancelled, "{held:?}");
+    let other = store
+        .renew_lease(more[0], "agent:z:1", 60_000)
+        .await
+        .unwrap();
+    assert!(!other.held, "{other:?}");
     assert_eq!(lapse(&store, 3).await, Default::default());
     store.close().await;
 }
@@ -291,8 +289,14 @@ async fn only_the_lease_holder_reports_and_cancel_reaches_every_queued_run(db: T
         matches!(refused, Err(StoreError::Invalid { .. })),
         "{refused:?}"
     );
-    // Cancel: the queued runs are cancelled for every claimer; the running one finishes.
+    // Cancel: the queued runs are cancelled for every claimer; the holder of the running one
+    // learns of it at its next renewal.
     assert_eq!(store.cancel_campaign(cid).await.unwrap(), 3);
+    let renewal = store
+        .renew_lease(run.id, "agent:a:1", 60_000)
+        .await
+        .unwrap();
+    assert!(renewal.held && renewal.cancelled, "{renewal:?}");
     assert_eq!(
         claimed_id(&store, &claimer("agent:b:1", &[], &[])).await,
         None

@@ -250,6 +250,44 @@ fn realtime_runs_have_the_rig_to_themselves_and_lockstep_runs_share_the_workers(
 }
 
 #[test]
+fn cancel_stops_a_real_time_run_in_progress_and_keeps_its_data() {
+    // A 1.2 s lease: renewed (and the cancel seen) every 0.4 s.
+    let cfg = common::temp_config("cancel-rt", "[fleet]\nlease_s = 1.2\n");
+    let server = Server::start_with(&temp_db("cancel-rt"), &["--config", cfg.to_str().unwrap()]);
+    let id = create(&server, &realtime_spec("long", 30.0));
+    let run = wait_running_run(&server, id);
+    std::thread::sleep(Duration::from_millis(1000));
+    let (status, v) = server.json("POST", &format!("/api/campaigns/{id}/cancel"), None);
+    assert_eq!(status, 202, "{v}");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let v = loop {
+        let (_, v) = server.json("GET", &format!("/api/runs/{run}"), None);
+        if v["run"]["status"] != "running" {
+            break v;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "cancel did not reach the run: {v}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(v["run"]["status"], "interrupted", "{v}");
+    assert!(
+        v["run"]["error"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("cancelled"),
+        "{v}"
+    );
+    assert!(
+        stored_samples(&server, run) > 500,
+        "its data so far is kept"
+    );
+    let (_, c) = server.json("GET", &format!("/api/campaigns/{id}"), None);
+    assert_eq!(c["campaign"]["status"], "cancelled", "{c}");
+}
+
+#[test]
 fn sigterm_stores_the_run_in_progress_as_interrupted_with_its_data_so_far() {
     let db = temp_db("sigterm");
     let mut server = Server::start(&db);

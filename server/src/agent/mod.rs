@@ -16,14 +16,13 @@ use crate::rig::campaign;
 use crate::rig::link::{FirmwareCommand, LINKS, SerialDevices};
 use crate::rig::series::{CHANNELS, Row};
 use crate::runner::record::run_record;
-use crate::runner::sink::{CHUNK_BACKLOG, StoreSink};
+use crate::runner::sink::{CHUNK_BACKLOG, Stop, StopCause, StoreSink};
 use crate::store::{AgentInfo, ChunkRecord, ClaimedRun};
 use axum::body::Bytes;
 use http::{Failure, Http};
 use hyper::StatusCode;
 use serde_json::{Value, json};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
@@ -271,16 +270,13 @@ async fn carry_out(
             return;
         }
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    let lost = Arc::new(AtomicBool::new(false));
+    let stop = Stop::default();
+    let exclusive = claimed.exclusive;
     // Renewal: a third of the lease; a 403 or no renewal for a whole lease means it is gone.
+    // Its answer also says when the run's campaign was cancelled: a run that has the rig to
+    // itself then stops (a lockstep run finishes, in well under a second).
     let renewal = {
-        let (http, stop, lost, path) = (
-            http.clone(),
-            stop.clone(),
-            lost.clone(),
-            format!("{base}/renew"),
-        );
+        let (http, stop, path) = (http.clone(), stop.clone(), format!("{base}/renew"));
         let lease = session.lease;
         tokio::spawn(async move {
             let mut renewed = tokio::time::Instant::now();
@@ -290,7 +286,14 @@ async fn carry_out(
                     .post(&path, "application/json", Bytes::new(), lease)
                     .await
                 {
-                    Ok(_) => renewed = tokio::time::Instant::now(),
+                    Ok(answer) => {
+                        renewed = tokio::time::Instant::now();
+                        let cancel = serde_json::from_slice::<Value>(&answer)
+                            .is_ok_and(|v| v["cancel"] == true);
+                        if cancel && exclusive {
+                            stop.request(StopCause::Cancelled);
+                        }
+                    }
                     Err(Failure::Status(StatusCode::FORBIDDEN, _)) => break,
                     Err(e) if renewed.elapsed() < lease => {
                         eprintln!("wiprig agent: run {id}: lease not renewed yet: {e}");
@@ -299,8 +302,7 @@ async fn carry_out(
                 }
             }
             eprintln!("wiprig agent: run {id}: lease lost; stopping the run");
-            lost.store(true, Ordering::Relaxed);
-            stop.store(true, Ordering::Relaxed);
+            stop.request(StopCause::LeaseLost);
         })
     };
     let (live_tx, mut live_rx) = mpsc::channel::<Row>(crate::runner::live::LOOP_BACKLOG);
@@ -329,11 +331,11 @@ async fn carry_out(
     let (chunk_tx, mut chunk_rx) = mpsc::channel::<ChunkRecord>(CHUNK_BACKLOG);
     let (recycle_tx, recycle_rx) = std::sync::mpsc::channel();
     let uploads = {
-        let (http, stop, lost, base) = (http.clone(), stop.clone(), lost.clone(), base.clone());
+        let (http, stop, base) = (http.clone(), stop.clone(), base.clone());
         let lease = session.lease;
         tokio::spawn(async move {
             while let Some(chunk) = chunk_rx.recv().await {
-                if lost.load(Ordering::Relaxed) {
+                if stop.cause() == Some(StopCause::LeaseLost) {
                     continue;
                 }
                 let path = format!(
@@ -351,8 +353,7 @@ async fn carry_out(
                 )
                 .await
                 {
-                    lost.store(true, Ordering::Relaxed);
-                    stop.store(true, Ordering::Relaxed);
+                    stop.request(StopCause::LeaseLost);
                 }
                 let _ = recycle_tx.send(chunk.columns);
             }
@@ -369,7 +370,7 @@ async fn carry_out(
         tokio::task::spawn_blocking(move || campaign::run(&planned, &devices, &mut sink)).await;
     let _ = uploads.await;
     let _ = live.await;
-    if lost.load(Ordering::Relaxed) {
+    if stop.cause() == Some(StopCause::LeaseLost) {
         renewal.abort();
         eprintln!("wiprig agent: run {id}: not reported (its lease went elsewhere)");
         return;

@@ -170,7 +170,7 @@ pub(super) async fn claim(
 
 #[utoipa::path(post, path = "/api/agent/runs/{id}/renew", tag = "agents", security(("agent" = [])),
     params(("id" = i64, Path, description = "Run id")),
-    responses((status = 200, description = "The lease is extended", body = Object),
+    responses((status = 200, description = "The lease is extended: `{held: true, cancel}`, `cancel` when the run's campaign was cancelled (a real-time or serial run then stops)", body = Object),
               (status = 401, description = "No or a wrong agent token", body = super::openapi::ErrorBody),
               (status = 403, description = "The agent does not hold this run's lease (it lapsed)", body = super::openapi::ErrorBody)))]
 pub(super) async fn renew(
@@ -182,13 +182,15 @@ pub(super) async fn renew(
     let agent = agent_of(&headers)?;
     let lease_ms = (state.config.fleet.lease_s * 1000.0) as i64;
     state.store.touch_agent(&agent.name).await?;
-    if !state.store.renew_lease(id, &agent.owner, lease_ms).await? {
+    let renewal = state.store.renew_lease(id, &agent.owner, lease_ms).await?;
+    if !renewal.held {
         return Err(forbidden(format!(
             "agent `{}` does not hold run {id}'s lease",
             agent.name
         )));
     }
-    Ok(Json(json!({"held": true})))
+    // `cancel`: the run's campaign was cancelled; a run that has the rig to itself stops.
+    Ok(Json(json!({"held": true, "cancel": renewal.cancelled})))
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]

@@ -202,11 +202,13 @@ pub(super) async fn rerun(
     start(&state, spec, campaign.preset.as_deref()).await
 }
 
-/// `POST /api/campaigns/{id}/cancel`: no further run starts; the runs in progress finish
-/// (a lockstep run takes well under a second) and are kept.
+/// `POST /api/campaigns/{id}/cancel`: no queued run starts, on any replica or agent; a
+/// real-time or serial run in progress stops at its holder's next lease renewal (stored
+/// `interrupted` with its data so far); lockstep runs in progress finish (well under a second)
+/// and are kept. The campaign ends `cancelled` once none of its runs is running.
 #[utoipa::path(post, path = "/api/campaigns/{id}/cancel", tag = "campaigns",
     params(("id" = i64, Path, description = "Campaign id")), security((), ("bearer" = [])),
-    responses((status = 202, description = "No further run starts; runs in progress finish and are kept", body = Object),
+    responses((status = 202, description = "No queued run starts anywhere; a real-time or serial run in progress stops (interrupted, its data kept); lockstep runs in progress finish", body = Object),
               (status = 400, description = "A malformed id or parameter; `error.field` names it", body = ErrorBody), (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody),
               (status = 409, description = "The campaign has already ended", body = ErrorBody)))]
 pub(super) async fn cancel(

@@ -3,14 +3,12 @@
 //! campaigns to settle). Several replicas doing the upkeep at once is safe: each lapsed run is
 //! taken by one of them (`FOR UPDATE SKIP LOCKED`), and settling is idempotent.
 
-use super::sink::{CHUNK_BACKLOG, StoreSink};
+use super::sink::{CHUNK_BACKLOG, Stop, StopCause, StoreSink};
 use super::{Runner, persistently, write_chunks};
 use crate::rig::campaign;
 use crate::rig::plan::{Limits, PlannedRun};
 use crate::rig::spec::CampaignSpec;
 use crate::store::{ChunkRecord, ClaimedRun, Claimer, RunId, StoreError};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use tokio::sync::mpsc;
 
@@ -198,16 +196,15 @@ impl Runner {
             }
         };
         let lockstep = planned.spec().timing.mode == crate::rig::spec::TimingMode::Lockstep;
-        let stop = Arc::new(AtomicBool::new(false));
+        let stop = Stop::default();
         if let Ok(mut running) = self.inner.running.lock() {
             running.insert(run_id, (stop.clone(), exclusive));
         }
         // A shutdown that began before the flag was registered still stops the run.
         if self.is_shutting_down() && exclusive {
-            stop.store(true, Ordering::Relaxed);
+            stop.request(StopCause::Shutdown);
         }
-        let lost = Arc::new(AtomicBool::new(false));
-        let renewal = tokio::spawn(self.clone().renew(run_id, stop.clone(), lost.clone()));
+        let renewal = tokio::spawn(self.clone().renew(run_id, stop.clone(), exclusive));
         let (live_tx, batcher) = self.inner.live.open(run_id);
         let (chunk_tx, chunk_rx) = mpsc::channel::<ChunkRecord>(CHUNK_BACKLOG);
         let (recycle_tx, recycle_rx) = std::sync::mpsc::channel();
@@ -222,7 +219,7 @@ impl Runner {
             live: live_tx,
             chunks: chunk_tx,
             recycled: recycle_rx,
-            stop,
+            stop: stop.clone(),
         };
         let devices = self.inner.config.devices.clone();
         let result =
@@ -230,10 +227,10 @@ impl Runner {
         // The sink's senders went with the run: the writer stores every chunk and ends; the
         // run's end goes in after its last chunk.
         let disk_full = writer.await.unwrap_or(None);
-        let status = if lost.load(Ordering::Relaxed) {
+        let status = if stop.cause() == Some(StopCause::LeaseLost) {
             eprintln!("wiprig: run {run_id}: its lease was lost; its result is not stored");
             "lost"
-        } else if lockstep && self.is_shutting_down() && disk_full.is_none() && stopped(&result) {
+        } else if lockstep && stop.cause() == Some(StopCause::Shutdown) && stopped(&result) {
             // Stopped by the shutdown: deterministic, so it goes back in the queue whole.
             self.release(run_id).await
         } else {
@@ -252,7 +249,7 @@ impl Runner {
     /// refuses (busy, full) is only retried: every other replica's writes fail the same way
     /// meanwhile, and should another one take the run anyway, this server's end of it is
     /// refused (it no longer holds the lease) rather than stored twice.
-    async fn renew(self, id: RunId, stop: Arc<AtomicBool>, lost: Arc<AtomicBool>) {
+    async fn renew(self, id: RunId, stop: Stop, exclusive: bool) {
         let lease = self.inner.config.lease;
         let every = renew_every(lease);
         // When renewals began to fail, and whether that was logged.
@@ -265,8 +262,15 @@ impl Runner {
                 .renew_lease(id, &self.inner.owner, lease.as_millis() as i64)
                 .await
             {
-                Ok(true) => failing = None,
-                Ok(false) => break,
+                Ok(renewal) if renewal.held => {
+                    failing = None;
+                    // Cancel stops a run that has the rig to itself (a real-time run may
+                    // take an hour); a lockstep run finishes, in well under a second.
+                    if renewal.cancelled && exclusive {
+                        stop.request(StopCause::Cancelled);
+                    }
+                }
+                Ok(_) => break,
                 Err(e) => {
                     // The write that failed is logged where it matters (the run's chunks and
                     // end); the lease only once it may have lapsed for others to see.
@@ -282,8 +286,7 @@ impl Runner {
                 }
             }
         }
-        lost.store(true, Ordering::Relaxed);
-        stop.store(true, Ordering::Relaxed);
+        stop.request(StopCause::LeaseLost);
     }
 
     /// Puts a lockstep run this server stopped back in the queue; its status as the live view

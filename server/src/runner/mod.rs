@@ -25,8 +25,8 @@ use crate::store::{ChunkRecord, RunId, Store, StoreError};
 pub use dispatch::{QUEUE_POLL, new_session, planned_run, renew_every};
 use live::LiveHub;
 use persist::persistently;
+use sink::{Stop, StopCause};
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{Semaphore, mpsc, watch};
@@ -62,7 +62,7 @@ struct Inner {
     slots: Semaphore,
     /// Stop flags of the runs in progress here, and whether each is exclusive (real time or
     /// serial).
-    running: Mutex<HashMap<RunId, (Arc<AtomicBool>, bool)>>,
+    running: Mutex<HashMap<RunId, (Stop, bool)>>,
     live: LiveHub,
     /// Bumped whenever the queue may have work (a campaign stored, a run ended here): the
     /// dispatcher and agents' long polls wake on it instead of waiting for their next poll.
@@ -214,7 +214,7 @@ impl Runner {
         if let Ok(running) = self.inner.running.lock() {
             for (stop, exclusive) in running.values() {
                 if *exclusive || !exclusive_only {
-                    stop.store(true, Ordering::Relaxed);
+                    stop.request(StopCause::Shutdown);
                 }
             }
         }
@@ -287,7 +287,7 @@ async fn write_chunks(
     run_id: RunId,
     mut chunks: mpsc::Receiver<ChunkRecord>,
     recycle: std::sync::mpsc::Sender<Vec<Vec<f64>>>,
-    stop: Arc<AtomicBool>,
+    stop: Stop,
 ) -> Option<StoreError> {
     let store = &runner.inner.store;
     while let Some(first) = chunks.recv().await {
@@ -308,7 +308,7 @@ async fn write_chunks(
             Ok(()) => {}
             Err(e @ StoreError::Full(_)) => {
                 eprintln!("wiprig: run {run_id}: stopped: {e}");
-                stop.store(true, Ordering::Relaxed);
+                stop.request(StopCause::DiskFull);
                 return Some(e);
             }
             Err(e) => eprintln!("wiprig: {what}: not stored: {e}"),

@@ -59,6 +59,13 @@ pub struct ClaimedRun {
     pub exclusive: bool,
 }
 
+/// What a lease renewal found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Renewal {
+    pub held: bool,
+    pub cancelled: bool,
+}
+
 /// What lapsed leases became.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Expired {
@@ -166,16 +173,17 @@ impl Store {
         })
     }
 
-    /// Extends `owner`'s lease on run `id` by `lease_ms`; false when it no longer holds it (it
-    /// lapsed and the run went to someone else, or the run ended).
+    /// Extends `owner`'s lease on run `id` by `lease_ms`. Not `held` when it no longer holds it
+    /// (it lapsed and the run went to someone else, or the run ended); `cancelled` when the
+    /// run's campaign was cancelled meanwhile.
     pub async fn renew_lease(
         &self,
         id: RunId,
         owner: &str,
         lease_ms: i64,
-    ) -> Result<bool, StoreError> {
-        let done = on_pool!(self, writer, |pool| {
-            sqlx::query(sqlf!(
+    ) -> Result<Renewal, StoreError> {
+        let (done, cancelled) = on_pool!(self, writer, |pool| {
+            let done = sqlx::query(sqlf!(
                 self,
                 "UPDATE runs SET lease_expires_ms = {NOW_MS} + ?3 \
                  WHERE id = ?1 AND lease_owner = ?2 AND status = 'running'"
@@ -185,9 +193,21 @@ impl Store {
             .bind(lease_ms)
             .execute(pool)
             .await?
-            .rows_affected()
+            .rows_affected();
+            let cancelled: Option<i64> = sqlx::query_scalar(sqlf!(
+                self,
+                "SELECT c.id FROM runs r JOIN campaigns c ON c.id = r.campaign_id \
+                 WHERE r.id = ?1 AND c.cancelled_at IS NOT NULL"
+            ))
+            .bind(id)
+            .fetch_optional(pool)
+            .await?;
+            (done, cancelled.is_some())
         });
-        Ok(done == 1)
+        Ok(Renewal {
+            held: done == 1,
+            cancelled,
+        })
     }
 
     /// Whether `owner` holds run `id`'s lease (and the run is running).
