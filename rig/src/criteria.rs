@@ -103,6 +103,8 @@ pub enum CriterionError {
         metric: String,
         limit: f64,
     },
+    #[error("criteria[{index}]: `robustness` is computed from the criteria, so it cannot be one")]
+    Circular { index: usize },
     #[error("criteria[{index}] ({metric}): window {reason}")]
     BadWindow {
         index: usize,
@@ -131,6 +133,9 @@ pub fn validate(criteria: &[Criterion]) -> Result<(), CriterionError> {
         });
     }
     for (index, c) in criteria.iter().enumerate() {
+        if c.metric == "robustness" {
+            return Err(CriterionError::Circular { index });
+        }
         if !metric_names().any(|n| n == c.metric) {
             let suggestion = closest_name(&c.metric)
                 .map(|n| format!(" (did you mean `{n}`?)"))
@@ -240,6 +245,10 @@ pub struct Verdict {
     /// The metric's value; `None` when it was not measured (then `passed` is false).
     pub value: Option<f64>,
     pub passed: bool,
+    /// How far from failing: the signed margin of [`crate::robustness`], positive exactly when
+    /// `passed`.
+    #[serde(default)]
+    pub robustness: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window: Option<Window>,
     /// One line for humans: `max_tilt_deg = 12.3 < 20: pass` or why it failed.
@@ -269,6 +278,11 @@ fn judge(
 ) -> Verdict {
     let window = c.effective_window();
     let name = c.metric.as_str();
+    // The run figures the criterion is judged on (its window's), for its margin.
+    let run_metrics = match window {
+        None => Some(whole),
+        Some(w) => windowed.iter().find(|(ww, _)| *ww == w).map(|(_, m)| m),
+    };
     let looked_up: Result<f64, String> = if is_timing(name) {
         match (window, timing) {
             (Some(_), _) => Err("timing metrics cover the whole run; no window allowed".into()),
@@ -278,11 +292,7 @@ fn judge(
     } else if !RunMetrics::NAMES.contains(&name) {
         Err(format!("unknown metric `{name}`"))
     } else {
-        let metrics = match window {
-            None => Some(whole),
-            Some(w) => windowed.iter().find(|(ww, _)| *ww == w).map(|(_, m)| m),
-        };
-        match metrics {
+        match run_metrics {
             None => Err("no metrics were computed for this window".into()),
             Some(m) => m.get(name).ok_or_else(|| m.missing_reason(name)),
         }
@@ -310,15 +320,19 @@ fn judge(
         }
         Err(why) => (None, false, format!("{name}{at}: no value ({why}): FAIL")),
     };
-    Verdict {
+    let mut verdict = Verdict {
         metric: c.metric.clone(),
         op,
         limit,
         value,
         passed,
+        robustness: 0.0,
         window,
         message,
-    }
+    };
+    let figures = run_metrics.filter(|_| !is_timing(name));
+    verdict.robustness = crate::robustness::of_verdict(&verdict, figures);
+    verdict
 }
 
 /// True when every verdict passed (an empty list passes: nothing was required).

@@ -35,6 +35,7 @@ pub mod presets;
 pub mod realtime;
 mod recorder;
 pub mod result;
+pub mod robustness;
 pub mod series;
 pub mod sink;
 pub mod spec;

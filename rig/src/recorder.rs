@@ -186,7 +186,7 @@ impl<'s> Recorder<'s> {
                 emulation.scenario.name, self.deferred
             );
         }
-        let metrics = self.whole.finish();
+        let mut metrics = self.whole.finish();
         let windows: Vec<_> = self
             .windowed
             .into_iter()
@@ -199,6 +199,11 @@ impl<'s> Recorder<'s> {
             Some(&timing),
         );
         let passed = matches!(end, RunEnd::Completed) && verdicts.iter().all(|v| v.passed);
+        // A run that did not complete failed, whatever its criteria said of the part it ran.
+        let ended_early = (!matches!(end, RunEnd::Completed) && !verdicts.is_empty())
+            .then_some(crate::robustness::UNMEASURED);
+        metrics.robustness =
+            crate::robustness::of_run(verdicts.iter().map(|v| v.robustness).chain(ended_early));
         let invalid = budget.as_ref().and_then(|b| {
             let judged_anyway = b.budget.on_budget == OnBudget::Continue;
             b.breach

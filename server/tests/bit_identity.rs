@@ -50,10 +50,41 @@ fn campaign_digest(spec: &CampaignSpec) -> u64 {
                 h.bytes(&v.to_bits().to_le_bytes());
             }
         }
-        h.bytes(serde_json::to_string(&r.metrics).unwrap().as_bytes());
-        h.bytes(serde_json::to_string(&r.criteria).unwrap().as_bytes());
+        h.bytes(without_robustness(&serde_json::to_string(&r.metrics).unwrap()).as_bytes());
+        h.bytes(without_robustness(&serde_json::to_string(&r.criteria).unwrap()).as_bytes());
     }
     h.0
+}
+
+/// `json` without its `"robustness":NUMBER` members: the margins came after these digests were
+/// recorded, and are derived from what the digests hold (they are tested on their own).
+fn without_robustness(json: &str) -> String {
+    let mut out = String::with_capacity(json.len());
+    let mut rest = json;
+    while let Some(at) = rest.find("\"robustness\":") {
+        let (before, after) = rest.split_at(at);
+        // The member and the comma that joined it to the previous one.
+        out.push_str(before.strip_suffix(',').unwrap_or(before));
+        let end = after.find([',', '}']).unwrap_or(after.len());
+        rest = &after[end..];
+        if before.ends_with('{') {
+            rest = rest.strip_prefix(',').unwrap_or(rest);
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+#[test]
+fn the_digest_leaves_out_the_margins_and_only_them() {
+    assert_eq!(
+        without_robustness(r#"[{"a":1,"robustness":-0.25,"b":2},{"robustness":1e-3,"c":3}]"#),
+        r#"[{"a":1,"b":2},{"c":3}]"#
+    );
+    assert_eq!(
+        without_robustness(r#"{"x":1,"robustness":0.5}"#),
+        r#"{"x":1}"#
+    );
 }
 
 fn on(mut spec: CampaignSpec, link: LinkKind) -> CampaignSpec {

@@ -567,6 +567,12 @@ fn every_listed_name_is_answered_and_serialized_under_its_design_name() {
         .collect();
     let m = run(cfg, &samples);
     for name in RunMetrics::NAMES {
+        // Set from the criteria's verdicts, after the accumulator (a run has it; this
+        // accumulator's figures alone do not).
+        if *name == "robustness" {
+            assert_eq!(m.get(name), None);
+            continue;
+        }
         assert!(m.get(name).is_some(), "{name}: {}", m.missing_reason(name));
     }
     assert_eq!(m.get("no_such_metric"), None);

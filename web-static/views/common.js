@@ -82,6 +82,9 @@ export function criterionCard(v) {
       { class: "criterion-figures" },
       `value ${v.value === null || v.value === undefined ? "not measured" : withUnit(v.metric, v.value)} ${opSymbol(v.op)} limit ${withUnit(v.metric, v.limit)}${window}`,
     ),
+    typeof v.robustness === "number" && Number.isFinite(v.robustness)
+      ? h("span", { class: "criterion-margin", title: "robustness: the distance from failing, scaled by the limit (positive: held)" }, `margin ${v.robustness >= 0 ? "+" : ""}${v.robustness.toPrecision(3)}`)
+      : null,
     v.message ? h("span", { class: "muted criterion-message" }, v.message) : null,
   );
 }

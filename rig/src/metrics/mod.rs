@@ -115,6 +115,10 @@ pub struct RunMetrics {
     /// Samples with a NaN/inf value: counted, excluded from statistics, and they void the bound.
     pub nonfinite_samples: u64,
     pub duration_s: f64,
+    /// The run's robustness: its smallest criterion margin (see [`crate::robustness`]), set once
+    /// the criteria are judged; `None` for a window's figures and for a run without criteria.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robustness: Option<f64>,
 }
 
 impl RunMetrics {
@@ -388,6 +392,7 @@ impl MetricsAccumulator {
                 Some(t0) => self.last_t - t0 + period,
                 None => 0.0,
             },
+            robustness: None,
         }
     }
 

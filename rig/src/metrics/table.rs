@@ -427,6 +427,14 @@ pub const METRICS: &[MetricDef] = &[
         get: run(ALWAYS, |m| Some(m.duration_s)),
     },
     MetricDef {
+        name: "robustness",
+        unit: "(margin)",
+        better: Higher,
+        headline: None,
+        description: "The smallest criterion margin: how far the run was from failing its criteria, each margin scaled by its limit, positive exactly when the run passed (negative when it did not complete). Not a criterion itself.",
+        get: run(ALWAYS, |m| m.robustness),
+    },
+    MetricDef {
         name: "period_jitter_p50_us",
         unit: "µs",
         better: Lower,

@@ -32,6 +32,7 @@ pub fn run_record(result: &RunResult) -> Result<RunRecord, StoreError> {
                 limit: v.limit,
                 value: v.value,
                 passed: v.passed,
+                robustness: Some(v.robustness),
                 window: v.window.as_ref().map(serde_json::to_value).transpose()?,
                 message: v.message.clone(),
             })

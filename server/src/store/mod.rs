@@ -425,10 +425,11 @@ impl Store {
             bool,
             Option<String>,
             String,
+            Option<f64>,
         )> = on_pool!(self, reader, |pool| {
             sqlx::query_as(sqlf!(
                 self,
-                "SELECT metric, op, \"limit\", value, passed, \"window\", message \
+                "SELECT metric, op, \"limit\", value, passed, \"window\", message, robustness \
                  FROM verdicts WHERE run_id = ?1 ORDER BY idx"
             ))
             .bind(id)
@@ -436,18 +437,22 @@ impl Store {
             .await?
         });
         rows.into_iter()
-            .map(|(metric, op, limit, value, passed, window, message)| {
-                let window: Option<Value> = window.map(|w| serde_json::from_str(&w)).transpose()?;
-                Ok(VerdictRecord {
-                    metric,
-                    op,
-                    limit,
-                    value,
-                    passed,
-                    window,
-                    message,
-                })
-            })
+            .map(
+                |(metric, op, limit, value, passed, window, message, robustness)| {
+                    let window: Option<Value> =
+                        window.map(|w| serde_json::from_str(&w)).transpose()?;
+                    Ok(VerdictRecord {
+                        metric,
+                        op,
+                        limit,
+                        value,
+                        passed,
+                        robustness,
+                        window,
+                        message,
+                    })
+                },
+            )
             .collect()
     }
 

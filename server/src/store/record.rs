@@ -46,6 +46,10 @@ pub struct VerdictRecord {
     /// The measured value; none when the metric was not measured.
     pub value: Option<f64>,
     pub passed: bool,
+    /// The signed margin of the verdict (positive exactly when it passed); none for a run
+    /// stored before margins were.
+    #[serde(default)]
+    pub robustness: Option<f64>,
     /// The time window the criterion judged, as JSON; none (and left out) for the whole run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window: Option<Value>,

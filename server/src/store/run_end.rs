@@ -91,7 +91,7 @@ impl Store {
             for batch in verdicts.chunks(series::ROWS_PER_INSERT) {
                 sqlx::QueryBuilder::<DB>::new(
                 "INSERT INTO verdicts (run_id, idx, metric, op, \"limit\", value, passed, \"window\", \
-                 message) ",
+                 message, robustness) ",
             )
             .push_values(batch, |mut row, (idx, (v, window))| {
                 row.push_bind(id)
@@ -102,7 +102,8 @@ impl Store {
                     .push_bind(v.value)
                     .push_bind(v.passed)
                     .push_bind(window.as_deref())
-                    .push_bind(v.message.as_str());
+                    .push_bind(v.message.as_str())
+                    .push_bind(v.robustness);
             })
             .build()
             .execute(&mut *tx)

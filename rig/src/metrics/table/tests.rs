@@ -36,6 +36,7 @@ fn full_run() -> RunMetrics {
         samples: 1000,
         nonfinite_samples: 12,
         duration_s: 1.4,
+        robustness: Some(0.25),
     }
 }
 
@@ -143,11 +144,14 @@ fn a_run_without_usable_samples_answers_only_what_needs_none() {
         .filter(|n| empty.get(n).is_some())
         .copied()
         .collect();
+    // The robustness is the criteria's judgement, set after them: an empty run's failed
+    // criteria still have margins.
     let always = [
         "tilt_limit_deg",
         "samples",
         "nonfinite_samples",
         "duration_s",
+        "robustness",
     ];
     assert_eq!(answered, always);
 
@@ -165,7 +169,8 @@ fn a_run_without_usable_samples_answers_only_what_needs_none() {
             "saturation_fraction",
             "samples",
             "nonfinite_samples",
-            "duration_s"
+            "duration_s",
+            "robustness"
         ]
     );
     // `field` shows the struct as it is, whatever the samples.
