@@ -36,6 +36,7 @@ pub mod realtime;
 mod recorder;
 pub mod result;
 pub mod robustness;
+pub mod search;
 pub mod series;
 pub mod sink;
 pub mod spec;

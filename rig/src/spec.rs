@@ -284,6 +284,9 @@ pub struct CampaignSpec {
     /// Tags a rig must have to run this campaign's runs (see [`requires`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub requires: Vec<String>,
+    /// A worst-case search over one scenario (`wiprig search`; see [`crate::search`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search: Option<crate::search::SearchSpec>,
 }
 
 fn default_link() -> LinkKind {

@@ -44,7 +44,7 @@ fn bad(field: String, reason: impl Into<String>) -> SpecError {
     }
 }
 
-fn check_name(field: &str, name: &str) -> Result<(), SpecError> {
+pub(crate) fn check_name(field: &str, name: &str) -> Result<(), SpecError> {
     let ok = matches!(
         name,
         "upper_weight_kg" | "push_scale" | "controller.h" | "controller.observer_pole" | "seed"

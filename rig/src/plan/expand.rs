@@ -121,6 +121,8 @@ fn single(spec: &CampaignSpec, index: Option<usize>) -> CampaignSpec {
             .collect(),
         sweep: SweepSpec::default(),
         requires: spec.requires.clone(),
+        // A run is one point: the search that chose it is its campaign's.
+        search: None,
     }
 }
 
@@ -131,20 +133,7 @@ pub(super) fn points(spec: &CampaignSpec) -> Vec<RunPlan> {
     let mut plans = Vec::new();
     for (i, s) in spec.scenarios.iter().enumerate() {
         for values in &points {
-            let label = if values.is_empty() {
-                s.name.clone()
-            } else {
-                let parts: Vec<String> = values
-                    .iter()
-                    .map(|(n, v)| {
-                        format!("{n}={v:.6}")
-                            .trim_end_matches('0')
-                            .trim_end_matches('.')
-                            .to_string()
-                    })
-                    .collect();
-                format!("{}[{}]", s.name, parts.join(","))
-            };
+            let label = label(&s.name, values);
             plans.push(RunPlan {
                 scenario: i,
                 label,
@@ -153,6 +142,23 @@ pub(super) fn points(spec: &CampaignSpec) -> Vec<RunPlan> {
         }
     }
     plans
+}
+
+/// `name[param=value,...]`, or `name` without values.
+pub(super) fn label(name: &str, values: &[(String, f64)]) -> String {
+    if values.is_empty() {
+        return name.to_string();
+    }
+    let parts: Vec<String> = values
+        .iter()
+        .map(|(n, v)| {
+            format!("{n}={v:.6}")
+                .trim_end_matches('0')
+                .trim_end_matches('.')
+                .to_string()
+        })
+        .collect();
+    format!("{name}[{}]", parts.join(","))
 }
 
 /// The campaign as this run sees it: a copy with the plan's values applied and only the plan's
@@ -170,7 +176,12 @@ pub(super) fn apply(spec: &CampaignSpec, plan: &RunPlan) -> Result<CampaignSpec,
         ));
     };
     scenario.name = plan.label.clone();
+    let mut paths: Vec<(&str, f64)> = Vec::new();
     for (name, v) in &plan.values {
+        if super::spec_path::is_path(name) {
+            paths.push((name.as_str(), *v));
+            continue;
+        }
         let field = || format!("sweep.{name}");
         match name.as_str() {
             "push_scale" => out.scenarios[0].push_scale = *v,
@@ -189,6 +200,7 @@ pub(super) fn apply(spec: &CampaignSpec, plan: &RunPlan) -> Result<CampaignSpec,
             other => set_param(&mut out, other.trim_start_matches("params."), *v),
         }
     }
+    let out = super::spec_path::set_all(out, plan.scenario, &paths)?;
     out.validate()?;
     Ok(out)
 }

@@ -7,6 +7,7 @@
 //! whatever runs one needs no second look at its spec.
 
 mod expand;
+pub mod spec_path;
 #[cfg(test)]
 mod tests;
 
@@ -129,6 +130,9 @@ impl Plan {
         }
         check_limits(limits, &spec, count)?;
         expand::check_planned_size(&spec)?;
+        if let Some(search) = &spec.search {
+            search.validate(&spec)?;
+        }
         let runs = expand::points(&spec)
             .into_iter()
             .enumerate()
@@ -144,6 +148,48 @@ impl Plan {
             })
             .collect::<Result<Vec<_>, SpecError>>()?;
         Ok(Plan { spec, runs })
+    }
+
+    /// Runs of scenario `scenario` at arbitrary `points` (a search's evaluations), each point's
+    /// values applied as a sweep's would be (a sweep axis, or a spec path into the scenario) and
+    /// the result validated. The campaign's own sweep is not used.
+    pub fn at_points(
+        spec: &CampaignSpec,
+        scenario: usize,
+        points: &[Vec<(String, f64)>],
+        limits: &Limits,
+    ) -> Result<Plan, SpecError> {
+        let mut base = spec.clone();
+        base.sweep = Default::default();
+        // The points are the search's; planning them does not validate it again.
+        base.search = None;
+        let name = base
+            .scenarios
+            .get(scenario)
+            .map(|s| s.name.clone())
+            .ok_or_else(|| SpecError::new("search.scenario", "no such scenario"))?;
+        let mut plan = Plan::build(base, limits)?;
+        let spec = plan.spec.clone();
+        plan.runs = points
+            .iter()
+            .enumerate()
+            .map(|(i, values)| {
+                let label = expand::label(&name, values);
+                let point = expand::RunPlan {
+                    scenario,
+                    label: label.clone(),
+                    values: values.clone(),
+                };
+                Ok(PlannedRun {
+                    ordinal: i as u32,
+                    scenario,
+                    label,
+                    values: values.clone(),
+                    spec: expand::apply(&spec, &point)?,
+                })
+            })
+            .collect::<Result<_, SpecError>>()?;
+        Ok(plan)
     }
 
     /// Whether the campaign's runs need the rig to themselves (see

@@ -8,6 +8,7 @@ mod check_host;
 mod design;
 mod model;
 mod run;
+mod search;
 mod serve;
 mod sigbus;
 mod simulate;
@@ -44,6 +45,9 @@ enum Command {
     /// Run a campaign file or a preset on the rig and judge it (exit 0 pass, 1 fail, 2 error,
     /// 3 invalid: the rig broke its timing budget).
     Run(run::RunArgs),
+    /// Search a campaign's `search` section: the push that breaks the controller, its smallest
+    /// form and the envelope it survives (exit 0 when the search ran, whatever it found; 2 error).
+    Search(search::SearchArgs),
     /// List the built-in presets.
     Presets,
     /// Run the HTTP API server.
@@ -86,6 +90,7 @@ pub fn main() -> ExitCode {
             };
         }
         Command::Presets => list_presets(),
+        Command::Search(args) => search::run(&args),
         Command::Model(args) => model::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Serve(args) => serve::run(&args),

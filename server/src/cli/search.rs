@@ -1,0 +1,142 @@
+//! `wiprig search FILE [--json OUT] [--budget N] [--workers N]`: a campaign's worst-case search
+//! (its `search` section), every evaluation a lockstep run on this host's cores.
+
+use crate::rig::campaign::run_all;
+use crate::rig::link::SerialDevices;
+use crate::rig::plan::{Limits, Plan};
+use crate::rig::search::{Evaluate, Point, SearchReport};
+use crate::rig::sink::NoSink;
+use crate::rig::spec::CampaignSpec;
+use anyhow::Context;
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct SearchArgs {
+    /// A campaign file (JSON) with a `search` section.
+    campaign: PathBuf,
+    /// Write the report as JSON to this file (`-` for stdout).
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Override the search's budget of runs.
+    #[arg(long)]
+    budget: Option<u32>,
+    /// Runs at once (default: one per core).
+    #[arg(long)]
+    workers: Option<usize>,
+}
+
+/// Evaluates points as runs of the searched scenario, `workers` at a time.
+struct Runs<'a> {
+    spec: &'a CampaignSpec,
+    scenario: usize,
+    workers: usize,
+}
+
+impl Evaluate for Runs<'_> {
+    fn evaluate(&mut self, points: &[Point]) -> Result<Vec<(f64, Option<i64>)>, String> {
+        let plan = Plan::at_points(self.spec, self.scenario, points, &Limits::default())
+            .map_err(|e| e.to_string())?;
+        run_all(
+            &plan,
+            self.workers,
+            &SerialDevices::Paths,
+            |_| NoSink,
+            |_, _, _, _| {},
+        )
+        .into_iter()
+        .map(|f| {
+            let label = &plan.runs[f.run].label;
+            let r = f.result.map_err(|e| format!("{label}: {e}"))?;
+            let robustness = r
+                .metrics
+                .robustness
+                .ok_or_else(|| format!("{label}: no robustness (no criteria)"))?;
+            Ok((robustness, None))
+        })
+        .collect()
+    }
+}
+
+pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(&args.campaign)
+        .with_context(|| format!("cannot read {}", args.campaign.display()))?;
+    crate::json_strict::check_unique_keys(&text)
+        .with_context(|| args.campaign.display().to_string())?;
+    let mut spec =
+        CampaignSpec::parse(&text).with_context(|| args.campaign.display().to_string())?;
+    let Some(mut search) = spec.search.take() else {
+        anyhow::bail!(
+            "{}: search: the campaign has no `search` section",
+            args.campaign.display()
+        );
+    };
+    if let Some(budget) = args.budget {
+        search.budget = budget;
+    }
+    let scenario = search.validate(&spec).context("campaign")?;
+    if spec.timing.mode != crate::rig::spec::TimingMode::Lockstep {
+        anyhow::bail!("timing.mode: a search runs lockstep (its runs are many and independent)");
+    }
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let started = std::time::Instant::now();
+    let mut runs = Runs {
+        spec: &spec,
+        scenario,
+        workers,
+    };
+    let report: SearchReport =
+        crate::rig::search::run(&search, workers, &mut runs).map_err(|e| anyhow::anyhow!(e))?;
+    summarize(&report, started.elapsed());
+    if let Some(path) = &args.json {
+        let json = serde_json::to_string_pretty(&report)?;
+        if path.as_os_str() == "-" {
+            println!("{json}");
+        } else {
+            std::fs::write(path, json)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+    }
+    Ok(())
+}
+
+fn summarize(report: &SearchReport, took: std::time::Duration) {
+    let point = |e: &crate::rig::search::Evaluated| {
+        (e.point.iter())
+            .map(|(n, v)| format!("{n}={v:.6}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    eprintln!(
+        "search ({:?}): {} runs in {:.1} s; {}",
+        report.method,
+        report.evaluations,
+        took.as_secs_f64(),
+        if report.falsified {
+            "FALSIFIED"
+        } else {
+            "not falsified"
+        }
+    );
+    if let Some(w) = &report.worst {
+        eprintln!("  worst:   {} (robustness {:.4})", point(w), w.robustness);
+    }
+    if let Some(m) = &report.minimal {
+        eprintln!("  minimal: {} (robustness {:.4})", point(m), m.robustness);
+    }
+    for b in &report.envelope {
+        eprintln!(
+            "  envelope at {}: boundary {}{}",
+            b.x,
+            b.boundary.map_or("none".into(), |v| format!("{v:.6}")),
+            if b.monotone {
+                ""
+            } else {
+                " (not monotone on the grid)"
+            }
+        );
+    }
+}
