@@ -87,6 +87,32 @@ pub fn run(
                 note(&done, &tally, &mut history);
             }
         }
+        Method::Cmaes => {
+            let names: Vec<&String> = search.vary.keys().collect();
+            let ranges: Vec<[f64; 2]> = search.vary.values().copied().collect();
+            let rng = NoiseRng::new(search.seed, stream::OTHER + 5);
+            let mut es = super::cmaes::Cmaes::new(names.len(), rng);
+            while tally.evaluations < search.budget {
+                let left = (search.budget - tally.evaluations) as usize;
+                let mut unit = es.ask();
+                unit.truncate(left);
+                let points: Vec<Point> = unit
+                    .iter()
+                    .map(|u| {
+                        (names.iter().zip(&ranges).zip(u))
+                            .map(|((n, [lo, hi]), u)| ((*n).clone(), lo + (hi - lo) * u))
+                            .collect()
+                    })
+                    .collect();
+                let done = tally.run(points)?;
+                let values: Vec<f64> = done.iter().map(|e| e.robustness).collect();
+                note(&done, &tally, &mut history);
+                if values.len() < es.lambda() {
+                    break;
+                }
+                es.tell(&values);
+            }
+        }
         Method::Bisect => {
             let (name, [lo, hi]) = search.vary.iter().next().ok_or("bisect needs an axis")?;
             let at = |v: f64| vec![(name.clone(), v)];

@@ -5,7 +5,7 @@
 //! ```json
 //! "search": {"scenario": "hfmc-on",
 //!            "vary": {"push_scale": [0.2, 6.0]},
-//!            "method": "lhs", "budget": 60, "seed": 1,
+//!            "method": "cmaes", "budget": 60, "seed": 1,
 //!            "shrink": "push_scale", "tolerance": 0.002,
 //!            "envelope": {"x": {"upper_weight_kg": [0, 5, 10]}, "y": "push_scale"}}
 //! ```
@@ -15,6 +15,7 @@
 //! engine here only chooses points and reads robustness; who runs the points (threads of this
 //! process, a server's queue) is the caller's [`Evaluate`].
 
+mod cmaes;
 mod methods;
 #[cfg(test)]
 mod tests;
@@ -34,6 +35,8 @@ pub const MAX_EVALUATIONS: u32 = 10_000;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
+    /// CMA-ES: a population per batch whose distribution adapts toward low robustness.
+    Cmaes,
     /// Uniform random points in the box (a baseline).
     Random,
     /// A Latin hypercube of `budget` points: every axis cut in `budget` strata, one point per

@@ -34,7 +34,7 @@ fn spec(method: Method) -> SearchSpec {
 
 #[test]
 fn shrink_and_envelope_find_the_closed_form_boundary() {
-    for method in [Method::Random, Method::Lhs, Method::Bisect] {
+    for method in [Method::Cmaes, Method::Random, Method::Lhs, Method::Bisect] {
         let report = run(&spec(method), 2, &mut Linear { calls: 0 }).unwrap();
         assert!(report.falsified, "{method:?}");
         let minimal = report.minimal.unwrap();
@@ -114,4 +114,42 @@ fn bisect_stops_at_the_tolerance_within_its_budget() {
     assert!(report.evaluations <= 40);
     let worst = report.worst.unwrap();
     assert!(worst.robustness < 0.0);
+}
+
+#[test]
+fn cmaes_falsifies_with_fewer_evaluations_than_random_search_on_a_narrow_failure() {
+    // Fails only in a small corner of a 3-d box: robustness is the distance to it, less its
+    // radius.
+    struct Corner;
+    impl Evaluate for Corner {
+        fn evaluate(&mut self, points: &[Point]) -> Result<Vec<(f64, Option<i64>)>, String> {
+            Ok(points
+                .iter()
+                .map(|p| {
+                    let d: f64 = p.iter().map(|(_, v)| (v - 0.9).powi(2)).sum::<f64>().sqrt();
+                    (d - 0.05, None)
+                })
+                .collect())
+        }
+    }
+    let first_falsified = |method: Method, seed: u64| -> u32 {
+        let s: SearchSpec = serde_json::from_value(serde_json::json!({
+            "scenario": 0, "method": method, "budget": 2000, "seed": seed,
+            "vary": {"a": [0.0, 1.0], "b": [0.0, 1.0], "c": [0.0, 1.0]}
+        }))
+        .unwrap();
+        let report = run(&s, 1, &mut Corner).unwrap();
+        report
+            .history
+            .iter()
+            .find(|(_, r)| *r < 0.0)
+            .map_or(u32::MAX, |(n, _)| *n)
+    };
+    let median = |method| {
+        let mut n: Vec<u32> = (0..9).map(|seed| first_falsified(method, seed)).collect();
+        n.sort();
+        n[4]
+    };
+    let (es, random) = (median(Method::Cmaes), median(Method::Random));
+    assert!(es < random, "cmaes {es} vs random {random}");
 }
