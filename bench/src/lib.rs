@@ -8,7 +8,8 @@
 //! once: the single writer against a shared pool), `api` (readers against the series
 //! endpoint while a real-time run proceeds), `sweep` (100 lockstep runs on 1 and 2 workers),
 //! `fleet` (claim latency from the database's queue, and a sweep's throughput on 1, 2 and 3 rig
-//! agents against one server's own workers).
+//! agents against one server's own workers), `search` (runs to the first falsification, CMA-ES
+//! against random search, and an envelope's wall time on 2 workers against 1).
 
 mod api;
 mod fleet;
@@ -18,6 +19,7 @@ mod peer;
 mod pty_echo;
 mod realtime;
 mod report;
+mod search;
 mod store;
 mod sweep;
 mod writers;
@@ -33,8 +35,8 @@ use wiprig_server::runner::record::{chunk_record, run_record};
 use wiprig_server::store::{ChunkRecord, RunId, RunRecord, Store};
 
 /// Every section, in the order they run.
-pub const SECTIONS: [&str; 8] = [
-    "lockstep", "peer", "realtime", "store", "writers", "api", "sweep", "fleet",
+pub const SECTIONS: [&str; 9] = [
+    "lockstep", "peer", "realtime", "store", "writers", "api", "sweep", "fleet", "search",
 ];
 
 /// What to measure and how long.
@@ -156,6 +158,10 @@ pub fn run(opts: &Options) -> anyhow::Result<Report> {
     if opts.wants("fleet") {
         opts.say("fleet: claim latency, and a sweep on 1, 2 and 3 agents");
         report.extend(fleet::measure(opts)?);
+    }
+    if opts.wants("search") {
+        opts.say("search: runs to falsification, cmaes against random; an envelope's wall time");
+        report.extend(search::measure(opts)?);
     }
     Ok(report)
 }

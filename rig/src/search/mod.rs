@@ -283,3 +283,42 @@ pub struct SearchReport {
     /// `[evaluation, best robustness so far]` after each batch of the main search.
     pub history: Vec<(u32, f64)>,
 }
+
+/// Evaluates points as lockstep runs of the searched scenario on this process's threads,
+/// `workers` at a time (what `wiprig search` and the bench use).
+pub struct LocalRuns<'a> {
+    pub spec: &'a CampaignSpec,
+    pub scenario: usize,
+    pub workers: usize,
+}
+
+impl Evaluate for LocalRuns<'_> {
+    fn evaluate(&mut self, points: &[Point]) -> Result<Vec<(f64, Option<i64>)>, String> {
+        let plan = crate::plan::Plan::at_points(
+            self.spec,
+            self.scenario,
+            points,
+            &crate::plan::Limits::default(),
+        )
+        .map_err(|e| e.to_string())?;
+        let devices = crate::link::SerialDevices::Paths;
+        let runs = crate::campaign::run_all(
+            &plan,
+            self.workers,
+            &devices,
+            |_| crate::sink::NoSink,
+            |_, _, _, _| {},
+        );
+        runs.into_iter()
+            .map(|f| {
+                let label = &plan.runs[f.run].label;
+                let r = f.result.map_err(|e| format!("{label}: {e}"))?;
+                let robustness = r
+                    .metrics
+                    .robustness
+                    .ok_or_else(|| format!("{label}: no robustness (no criteria)"))?;
+                Ok((robustness, None))
+            })
+            .collect()
+    }
+}

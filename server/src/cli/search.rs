@@ -1,11 +1,7 @@
 //! `wiprig search FILE [--json OUT] [--budget N] [--workers N]`: a campaign's worst-case search
 //! (its `search` section), every evaluation a lockstep run on this host's cores.
 
-use crate::rig::campaign::run_all;
-use crate::rig::link::SerialDevices;
-use crate::rig::plan::{Limits, Plan};
-use crate::rig::search::{Evaluate, Point, SearchReport};
-use crate::rig::sink::NoSink;
+use crate::rig::search::{LocalRuns, SearchReport};
 use crate::rig::spec::CampaignSpec;
 use anyhow::Context;
 use clap::Args;
@@ -24,38 +20,6 @@ pub struct SearchArgs {
     /// Runs at once (default: one per core).
     #[arg(long)]
     workers: Option<usize>,
-}
-
-/// Evaluates points as runs of the searched scenario, `workers` at a time.
-struct Runs<'a> {
-    spec: &'a CampaignSpec,
-    scenario: usize,
-    workers: usize,
-}
-
-impl Evaluate for Runs<'_> {
-    fn evaluate(&mut self, points: &[Point]) -> Result<Vec<(f64, Option<i64>)>, String> {
-        let plan = Plan::at_points(self.spec, self.scenario, points, &Limits::default())
-            .map_err(|e| e.to_string())?;
-        run_all(
-            &plan,
-            self.workers,
-            &SerialDevices::Paths,
-            |_| NoSink,
-            |_, _, _, _| {},
-        )
-        .into_iter()
-        .map(|f| {
-            let label = &plan.runs[f.run].label;
-            let r = f.result.map_err(|e| format!("{label}: {e}"))?;
-            let robustness = r
-                .metrics
-                .robustness
-                .ok_or_else(|| format!("{label}: no robustness (no criteria)"))?;
-            Ok((robustness, None))
-        })
-        .collect()
-    }
 }
 
 pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
@@ -83,7 +47,7 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
     let started = std::time::Instant::now();
-    let mut runs = Runs {
+    let mut runs = LocalRuns {
         spec: &spec,
         scenario,
         workers,

@@ -190,12 +190,15 @@ impl Store {
         }
     }
 
-    /// Before new work is accepted or started: the reserve is in place again, or Full.
+    /// Before new work is accepted or started: the reserve is in place again and the disk has
+    /// room beyond it, or Full. The room is looked at every time (one `statvfs`): a write that
+    /// happens to fit in space another write just freed is no sign the disk has room for a
+    /// campaign.
     pub(super) fn require_reserve(&self) -> Result<(), StoreError> {
         if self.reserve.is_spent() {
             self.reserve.restore()?;
         }
-        Ok(())
+        self.reserve.require_room()
     }
 
     /// Copies the WAL back into the database file on a task of its own (a PASSIVE checkpoint:

@@ -44,6 +44,21 @@ impl Reserve {
         reserve
     }
 
+    /// Full when the disk holding the database has less free than the reserve's size (beyond
+    /// the reserve itself): new work would fill it.
+    pub(super) fn require_room(&self) -> Result<(), StoreError> {
+        let Some(path) = &self.path else {
+            return Ok(());
+        };
+        match free_bytes(path) {
+            Some(free) if free < RESERVE_BYTES as u64 => Err(StoreError::Full(format!(
+                "{} KiB free on the disk holding the database; new work waits for room",
+                free >> 10
+            ))),
+            _ => Ok(()),
+        }
+    }
+
     /// Whether the reserve is spent (only ever for a file database).
     pub(super) fn is_spent(&self) -> bool {
         self.path.is_some() && !*self.held.lock().unwrap_or_else(|e| e.into_inner())
