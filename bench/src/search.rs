@@ -4,8 +4,8 @@
 //! 2 workers, against the same envelope on 1.
 //!
 //! The task: paper-b's HFMC-on scenario (6 s) must keep the 20° tilt bound; the search varies
-//! the push's scale in [0.2, 1.6] and the upper weight in [0, 10] kg. Only a corner of that box
-//! (a strong push on a light or heavy upper body) tips the robot past the bound.
+//! the push's scale in [0.2, 1.0] and the upper weight in [0, 10] kg. Only a corner of that box
+//! (a strong push on a light upper body, about 3 % of it) tips the robot past the bound.
 
 use super::{Figure, Options};
 use std::time::Instant;
@@ -31,7 +31,7 @@ fn task() -> anyhow::Result<(CampaignSpec, usize)> {
 fn search_spec(method: &str, budget: u32, seed: u64) -> anyhow::Result<SearchSpec> {
     Ok(serde_json::from_value(serde_json::json!({
         "scenario": 0, "method": method, "budget": budget, "seed": seed,
-        "vary": {"push_scale": [0.2, 1.6], "upper_weight_kg": [0.0, 10.0]}
+        "vary": {"push_scale": [0.2, 1.0], "upper_weight_kg": [0.0, 10.0]}
     }))?)
 }
 
@@ -80,7 +80,7 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
         )
         .vs_faster("random search, same box and seeds", per_method[1])
         .note(format!(
-            "a seed that never falsified counts {}; 20° bound, push scale 0.2-1.6, upper weight 0-10 kg",
+            "a seed that never falsified counts {}; 20° bound, push scale 0.2-1.0, upper weight 0-10 kg",
             budget + 1
         )),
     ];
@@ -88,8 +88,10 @@ pub fn measure(opts: &Options) -> anyhow::Result<Vec<Figure>> {
     let weights: Vec<f64> = (0..15).map(|i| i as f64 * 10.0 / 14.0).collect();
     let mut envelope: SearchSpec = search_spec("lhs", 1, 0)?;
     envelope.vary.remove("upper_weight_kg");
+    // A push range wide enough that every weight has a boundary in it.
+    envelope.vary.insert("push_scale".into(), [0.2, 3.0]);
     envelope.envelope = Some(serde_json::from_value(serde_json::json!({
-        "x": {"upper_weight_kg": weights}, "y": "push_scale", "grid": 10
+        "x": {"upper_weight_kg": weights}, "y": "push_scale", "grid": 12
     }))?);
     let mut wall = Vec::new();
     let mut evaluations = 0;
