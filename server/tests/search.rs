@@ -38,18 +38,18 @@ fn campaign(method: &str, budget: u32) -> String {
 }
 
 fn search(name: &str, text: &str) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(search_to_file(name, text)).unwrap()).unwrap()
+}
+
+/// Runs the search with `--json FILE`; the path of its report.
+fn search_to_file(name: &str, text: &str) -> std::path::PathBuf {
     let path =
         std::env::temp_dir().join(format!("wiprig-search-{}-{name}.json", std::process::id()));
+    let report = path.with_extension("report.json");
     std::fs::write(&path, text).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-        .args([
-            "search",
-            path.to_str().unwrap(),
-            "--json",
-            "-",
-            "--workers",
-            "2",
-        ])
+        .args(["search", path.to_str().unwrap(), "--workers", "2", "--json"])
+        .arg(&report)
         .output()
         .unwrap();
     assert!(
@@ -57,7 +57,7 @@ fn search(name: &str, text: &str) -> serde_json::Value {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).unwrap()
+    report
 }
 
 /// Whether each (upper weight, if set; push scale) held, run as an ordinary campaign's sweep
@@ -143,5 +143,46 @@ fn a_bad_search_is_refused_naming_the_field() {
     assert!(
         err.contains("search.vary.scenarios[0].disturbance.segments[7].duration_s"),
         "{err}"
+    );
+}
+
+#[test]
+fn a_case_the_search_found_replays_on_another_link_and_firmware() {
+    let report = search_to_file("replay", &campaign("lhs", 8));
+    let found: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let replay = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_wiprig"))
+            .args([
+                "run",
+                "--from-search",
+                report.to_str().unwrap(),
+                "--json",
+                "-",
+            ])
+            .args(args)
+            .output()
+            .unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
+        (
+            out.status.code(),
+            v,
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    // The minimal case on the same link is the same run: it fails, as robust as the search said.
+    let (code, v, err) = replay(&["--pick", "minimal"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert_eq!(
+        v["runs"][0]["metrics"]["robustness"], found["minimal"]["robustness"],
+        "{err}"
+    );
+    // The worst case on the fixed-point C firmware over a pseudo-terminal fails there too.
+    let (code, v, err) = replay(&["--pick", "worst", "--link", "pty", "--firmware", "c"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert_eq!(v["runs"][0]["firmware"]["name"], "wiprig-fw-c", "{v}");
+    assert!(
+        v["runs"][0]["metrics"]["robustness"].as_f64().unwrap() < 0.0,
+        "{v}"
     );
 }

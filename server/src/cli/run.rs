@@ -19,7 +19,19 @@ use std::path::PathBuf;
 #[command(after_help = super::EXIT_CODES)]
 pub struct RunArgs {
     /// A campaign file (JSON) or a preset name (`wiprig presets` lists them).
-    campaign: String,
+    #[arg(
+        required_unless_present = "from_search",
+        conflicts_with = "from_search"
+    )]
+    campaign: Option<String>,
+    /// Replay a case a search found (`wiprig search --json OUT`): its scenario at that point,
+    /// on this command's link and firmware (`--link pty --firmware c`, a serial board, ...).
+    #[arg(long, value_name = "OUT.json")]
+    from_search: Option<PathBuf>,
+    /// Which case of `--from-search`: `worst` (the least robust point) or `minimal` (the
+    /// smallest falsifying value of the shrunk axis).
+    #[arg(long, value_parser = ["worst", "minimal"], default_value = "worst", requires = "from_search")]
+    pick: String,
     /// Override the link: in-process, wire, pty, serial:PATH[@BAUD].
     #[arg(long)]
     link: Option<LinkKind>,
@@ -62,22 +74,25 @@ pub enum Outcome {
 }
 
 fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
-    let mut spec = match presets::preset(&args.campaign) {
-        Some(spec) => spec,
-        None => {
-            let text = std::fs::read_to_string(&args.campaign).with_context(|| {
-                let names: Vec<_> = presets::PRESETS.iter().map(|(n, _)| *n).collect();
-                format!(
-                    "`{}` is neither a preset ({}) nor a readable campaign file",
-                    args.campaign,
-                    names.join(", ")
-                )
-            })?;
-            // The same refusal the server makes: a key named twice means different things to
-            // different parsers.
-            crate::json_strict::check_unique_keys(&text).with_context(|| args.campaign.clone())?;
-            CampaignSpec::parse(&text).with_context(|| args.campaign.clone())?
-        }
+    let mut spec = match (&args.from_search, args.campaign.as_deref()) {
+        (Some(report), _) => from_search(report, &args.pick)?,
+        (None, Some(name)) => match presets::preset(name) {
+            Some(spec) => spec,
+            None => {
+                let text = std::fs::read_to_string(name).with_context(|| {
+                    let names: Vec<_> = presets::PRESETS.iter().map(|(n, _)| *n).collect();
+                    format!(
+                        "`{name}` is neither a preset ({}) nor a readable campaign file",
+                        names.join(", ")
+                    )
+                })?;
+                // The same refusal the server makes: a key named twice means different things
+                // to different parsers.
+                crate::json_strict::check_unique_keys(&text).with_context(|| name.to_string())?;
+                CampaignSpec::parse(&text).with_context(|| name.to_string())?
+            }
+        },
+        (None, None) => anyhow::bail!("give a campaign, or --from-search"),
     };
     if let Some(link) = &args.link {
         spec.link = link.clone();
@@ -102,6 +117,38 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
         spec.seed = seed;
     }
     Ok(spec)
+}
+
+/// The campaign that replays case `pick` of a search report: the searched scenario alone, with
+/// the case's point applied as the search applied it.
+fn from_search(report: &std::path::Path, pick: &str) -> anyhow::Result<CampaignSpec> {
+    let what = report.display().to_string();
+    let text = std::fs::read_to_string(report).with_context(|| format!("cannot read {what}"))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| what.clone())?;
+    let campaign = v.get("campaign").ok_or_else(|| {
+        anyhow::anyhow!("{what}: campaign: not a report of `wiprig search --json`")
+    })?;
+    let mut spec = CampaignSpec::parse(&campaign.to_string()).with_context(|| what.clone())?;
+    spec.search = None;
+    let scenario = v["scenario"].as_u64().unwrap_or(0) as usize;
+    let point: Vec<(String, f64)> = match v[pick]["point"].as_object() {
+        Some(p) => p
+            .iter()
+            .map(|(k, x)| {
+                Ok((
+                    k.clone(),
+                    x.as_f64()
+                        .ok_or_else(|| anyhow::anyhow!("{what}: {pick}.point.{k}: not a number"))?,
+                ))
+            })
+            .collect::<anyhow::Result<_>>()?,
+        None => anyhow::bail!("{what}: {pick}: the search found no such case"),
+    };
+    let plan = Plan::at_points(&spec, scenario, &[point], &Limits::default())
+        .with_context(|| format!("{what}: {pick}"))?;
+    let mut replay = plan.runs[0].spec().clone();
+    replay.name = format!("{}/{pick}", spec.name);
+    Ok(replay)
 }
 
 /// `wiprig run`'s sink: with `--csv-dir`, each run's series, written as CSV when the run ends

@@ -56,7 +56,14 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
         crate::rig::search::run(&search, workers, &mut runs).map_err(|e| anyhow::anyhow!(e))?;
     summarize(&report, started.elapsed());
     if let Some(path) = &args.json {
-        let json = serde_json::to_string_pretty(&report)?;
+        // With the campaign and the scenario, so `wiprig run --from-search` can replay a case
+        // on another link or firmware.
+        let mut out = serde_json::to_value(&report)?;
+        let mut campaign = serde_json::to_value(&spec)?;
+        campaign["search"] = serde_json::to_value(&search)?;
+        out["campaign"] = campaign;
+        out["scenario"] = scenario.into();
+        let json = serde_json::to_string_pretty(&out)?;
         if path.as_os_str() == "-" {
             println!("{json}");
         } else {
