@@ -350,3 +350,36 @@ fn run_firmware_c_needs_the_pty_link_and_exits_2_naming_the_field() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("firmware") && err.contains("pty"), "{err}");
 }
+
+#[test]
+fn an_agent_without_a_token_or_with_a_bad_name_exits_2_naming_it() {
+    let out = Command::new(env!("CARGO_BIN_EXE_wiprig"))
+        .args(["agent", "--server", "http://127.0.0.1:9", "--name", "rig-1"])
+        .env_remove("WIPRIG_AGENT_TOKEN")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--token"));
+    let out = wiprig(&[
+        "agent",
+        "--server",
+        "http://127.0.0.1:9",
+        "--token",
+        "agent-secret",
+        "--name",
+        "no spaces",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--name"));
+    let out = wiprig(&[
+        "agent",
+        "--server",
+        "https://x",
+        "--token",
+        "agent-secret",
+        "--name",
+        "rig-1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--server"));
+}

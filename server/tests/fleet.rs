@@ -51,7 +51,9 @@ fn agent_with(servers: &[&Server], name: &str, tags: &str, args: &[&str]) -> Age
         .map(|s| format!("http://{}", s.addr))
         .collect();
     let mut child = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-        .args(["agent", "--server", &urls.join(","), "--token", AGENT_TOKEN])
+        .args(["agent", "--server", &urls.join(",")])
+        // The token from the environment (as a host keeps it out of the process list).
+        .env("WIPRIG_AGENT_TOKEN", AGENT_TOKEN)
         .args(["--name", name, "--tags", tags])
         .args(args)
         .stderr(Stdio::piped())

@@ -13,9 +13,10 @@ pub struct AgentArgs {
     /// of one service, tried in turn when one cannot be reached).
     #[arg(long, value_delimiter = ',', required = true)]
     server: Vec<String>,
-    /// The server's `agent_token` (not its user token).
+    /// The server's `agent_token` (not its user token). Without it, `WIPRIG_AGENT_TOKEN` is read
+    /// instead, which keeps the token out of the process list.
     #[arg(long)]
-    token: String,
+    token: Option<String>,
     /// This rig's name, shown with every run it carries out (letters, digits, `_ . -`).
     #[arg(long)]
     name: String,
@@ -62,9 +63,14 @@ pub fn run(args: &AgentArgs) -> anyhow::Result<()> {
         .transpose()
         .context("host check")?
         .map(|report| serde_json::to_value(report).unwrap_or_default());
+    let token = match (&args.token, std::env::var("WIPRIG_AGENT_TOKEN")) {
+        (Some(t), _) => t.clone(),
+        (None, Ok(t)) if !t.is_empty() => t,
+        _ => anyhow::bail!("--token: give the server's agent_token, or set WIPRIG_AGENT_TOKEN"),
+    };
     let setup = AgentSetup {
         servers: args.server.clone(),
-        token: args.token.clone(),
+        token,
         name: args.name.clone(),
         tags: args.tags.clone(),
         serial: config.serial,
