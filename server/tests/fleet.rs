@@ -285,16 +285,9 @@ fn tags_route_runs_real_time_runs_on_a_dead_agent_end_interrupted_and_agents_nee
             "timing": {"mode": "realtime", "rate_hz": 1000},
             "scenarios": [{"name": "stand", "duration_s": 30}]}}"#,
     );
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let run = loop {
-        let (_, v) = b.json("GET", &format!("/api/campaigns/{rt_id}"), None);
-        if v["runs"][0]["status"] == "running" {
-            assert_eq!(v["runs"][0]["rig"], "timer", "{v}");
-            break v["runs"][0]["id"].as_i64().unwrap();
-        }
-        assert!(Instant::now() < deadline, "{v}");
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let run = common::wait_running_run(&b, rt_id);
+    let (_, v) = b.json("GET", &format!("/api/runs/{run}"), None);
+    assert_eq!(v["run"]["rig"], "timer", "{v}");
     // Its rows reach a viewer on the other replica (the agent reports to `a`).
     let first = first_event(&b, run, "samples", Duration::from_secs(3));
     assert!(
@@ -324,15 +317,7 @@ fn tags_route_runs_real_time_runs_on_a_dead_agent_end_interrupted_and_agents_nee
     }
     rt.0.kill().unwrap();
     rt.0.wait().unwrap();
-    let deadline = Instant::now() + Duration::from_secs(15);
-    let v = loop {
-        let (_, v) = b.json("GET", &format!("/api/runs/{run}"), None);
-        if v["run"]["status"] != "running" {
-            break v;
-        }
-        assert!(Instant::now() < deadline, "{v}");
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let v = common::wait_run_stopped(&b, run, Duration::from_secs(15));
     assert_eq!(v["run"]["status"], "interrupted", "{v}");
     assert!(common::stored_samples(&b, run) >= 8192);
     // Cancel reaches a real-time run on an agent: it stops at the agent's next renewal,
@@ -343,30 +328,12 @@ fn tags_route_runs_real_time_runs_on_a_dead_agent_end_interrupted_and_agents_nee
             "timing": {"mode": "realtime", "rate_hz": 1000},
             "scenarios": [{"name": "stand", "duration_s": 30}]}}"#,
     );
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let victim = loop {
-        let (_, v) = b.json("GET", &format!("/api/campaigns/{stopped}"), None);
-        if v["runs"][0]["status"] == "running" {
-            break v["runs"][0]["id"].as_i64().unwrap();
-        }
-        assert!(Instant::now() < deadline, "{v}");
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let victim = common::wait_running_run(&b, stopped);
     std::thread::sleep(Duration::from_millis(500));
     let (status, v) = authed(&b, "POST", &format!("/api/campaigns/{stopped}/cancel"), "");
     assert_eq!(status, 202, "{v}");
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let v = loop {
-        let (_, v) = b.json("GET", &format!("/api/runs/{victim}"), None);
-        if v["run"]["status"] != "running" {
-            break v;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "cancel did not reach the run: {v}"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    // Cancel reached the run when it stops.
+    let v = common::wait_run_stopped(&b, victim, Duration::from_secs(10));
     assert_eq!(v["run"]["status"], "interrupted", "{v}");
     assert!(
         v["run"]["error"]

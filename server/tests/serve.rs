@@ -259,18 +259,8 @@ fn cancel_stops_a_real_time_run_in_progress_and_keeps_its_data() {
     std::thread::sleep(Duration::from_millis(1000));
     let (status, v) = server.json("POST", &format!("/api/campaigns/{id}/cancel"), None);
     assert_eq!(status, 202, "{v}");
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let v = loop {
-        let (_, v) = server.json("GET", &format!("/api/runs/{run}"), None);
-        if v["run"]["status"] != "running" {
-            break v;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "cancel did not reach the run: {v}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    // Cancel reached the run when it stops.
+    let v = common::wait_run_stopped(&server, run, Duration::from_secs(10));
     assert_eq!(v["run"]["status"], "interrupted", "{v}");
     assert!(
         v["run"]["error"]
@@ -337,14 +327,7 @@ fn a_crash_keeps_the_chunks_a_running_run_had_stored() {
     // A real-time run cannot be replayed as it ran: once its lease lapses (at the restart,
     // on SQLite) it is interrupted with what it had stored.
     let server = Server::start(&db);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let v = loop {
-        let (_, v) = server.json("GET", &format!("/api/runs/{run}"), None);
-        if v["run"]["status"] != "running" || Instant::now() > deadline {
-            break v;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let v = common::wait_run_stopped(&server, run, Duration::from_secs(10));
     assert_eq!(v["run"]["status"], "interrupted", "{v}");
     assert!(stored_samples(&server, run) >= 8192);
     let (status, csv) = server.request("GET", &format!("/api/runs/{run}/series.csv"), None);

@@ -13,7 +13,7 @@ import assert from "node:assert/strict";
  * Serves `apiPath` (an API route) as the real server answers it, changed by `mutate(json)`, while
  * `fn` runs: fixture data on top of a real record (stalls a short run may not have had).
  */
-async function withFixture(page, apiPath, mutate, fn) {
+export async function withFixture(page, apiPath, mutate, fn) {
   const match = (url) => url.pathname === apiPath;
   await page.route(match, async (route) => {
     const response = await route.fetch();

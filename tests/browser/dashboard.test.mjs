@@ -19,7 +19,7 @@ import { tmpdir } from "node:os";
 import path from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
-import { budgetTests } from "./budget.mjs";
+import { budgetTests, withFixture } from "./budget.mjs";
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, "../..");
@@ -328,25 +328,6 @@ test("campaign list: status, progress, pass/fail counts, firmware, date", async 
   assertNoPageErrors("campaign list");
 });
 
-/**
- * Serves `apiPath` as the real server answers it, changed by `mutate(json)`, while `fn` runs (a
- * fresh page load for each view, so the fixture reaches the view's own requests).
- */
-async function withFixture(apiPath, mutate, fn) {
-  const match = (url) => url.pathname === apiPath;
-  await page.route(match, async (route) => {
-    const response = await route.fetch();
-    const json = await response.json();
-    mutate(json);
-    await route.fulfill({ response, json });
-  });
-  try {
-    return await fn();
-  } finally {
-    await page.unroute(match);
-  }
-}
-
 /** The rows of the rigs table: the rig's name and every cell's text. */
 function rigRows() {
   return page.$$eval("#rigs tbody tr", (trs) =>
@@ -405,7 +386,7 @@ test("rigs page with agents (fixture): idle, running a run (a link), offline sin
     },
   ];
   await page.goto("about:blank");
-  await withFixture("/api/rigs", (json) => { json.rigs = agents; }, async () => {
+  await withFixture(page, "/api/rigs", (json) => { json.rigs = agents; }, async () => {
     await open("#/rigs");
     assert.equal((await page.textContent("#rigs-empty")).trim(), "", "no empty state with agents");
     const rows = await rigRows();
@@ -432,12 +413,12 @@ test("rigs page with agents (fixture): idle, running a run (a link), offline sin
 
   // A run handed to an agent twice, and one from an older server (no `rig`).
   await page.goto("about:blank");
-  await withFixture(`/api/runs/${ids.runOn}`, (json) => { json.run.rig = "bench-a"; json.run.attempts = 2; json.run.requires = ["f2808"]; }, async () => {
+  await withFixture(page, `/api/runs/${ids.runOn}`, (json) => { json.run.rig = "bench-a"; json.run.attempts = 2; json.run.requires = ["f2808"]; }, async () => {
     await open(`#/run/${ids.runOn}`);
     assert.equal((await page.textContent("#run-rig")).trim(), "bench-a, attempt 2");
   });
   await page.goto("about:blank");
-  await withFixture(`/api/runs/${ids.runOff}`, (json) => { delete json.run.rig; delete json.run.attempts; delete json.run.requires; }, async () => {
+  await withFixture(page, `/api/runs/${ids.runOff}`, (json) => { delete json.run.rig; delete json.run.attempts; delete json.run.requires; }, async () => {
     await open(`#/run/${ids.runOff}`);
     assert.equal((await page.textContent("#run-rig")).trim(), "—");
   });
@@ -445,7 +426,7 @@ test("rigs page with agents (fixture): idle, running a run (a link), offline sin
   // The campaign page: its runs' rigs, and the runs no rig online can take, with why.
   const reasons = ["run 3 needs a rig with tags [gpu]: no rig online has them", "run 4 needs serial device f2808: no rig online owns it"];
   await page.goto("about:blank");
-  await withFixture(`/api/campaigns/${ids.paperB}`, (json) => {
+  await withFixture(page, `/api/campaigns/${ids.paperB}`, (json) => {
     json.waiting = reasons;
     json.runs[0].rig = "bench-a";
     json.runs[0].attempts = 2;

@@ -141,8 +141,14 @@ pub(super) async fn claim(
     let lease_ms = (state.config.fleet.lease_s * 1000.0) as i64;
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(state.config.fleet.poll_s);
     let mut changes = state.runner.queue_changes();
+    // A waiting agent is heard from once a second, not at every look at the queue (a write
+    // each time).
+    let mut touched: Option<tokio::time::Instant> = None;
     loop {
-        state.store.touch_agent(&agent.name).await?;
+        if touched.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+            state.store.touch_agent(&agent.name).await?;
+            touched = Some(tokio::time::Instant::now());
+        }
         let claimer = Claimer {
             owner: &agent.owner,
             rig: &agent.name,

@@ -3,7 +3,8 @@
 //! rig that could take them is online.
 
 use super::{ApiError, AppState};
-use crate::store::{AgentRow, RunRow, RunStatus};
+use crate::rig::link::LinkKind;
+use crate::store::{AgentRow, RunRow, RunStatus, rig_may_take};
 use axum::Json;
 use axum::extract::State;
 use serde_json::{Value, json};
@@ -48,10 +49,13 @@ fn offline_after_ms(state: &AppState) -> i64 {
     (state.config.fleet.offline_after_s * 1000.0) as i64
 }
 
-/// The serial device a run's link names, if it is a serial link (`serial:NAME@BAUD`).
-fn device_of(link: &str) -> Option<&str> {
-    let rest = link.strip_prefix("serial:")?;
-    Some(rest.rsplit_once('@').map_or(rest, |(name, _)| name))
+/// The serial device a run's link names, if it is a serial link (`serial:NAME@BAUD`), read with
+/// the link's own parser.
+fn device_of(link: &str) -> Option<String> {
+    match link.parse::<LinkKind>() {
+        Ok(LinkKind::Serial { path, .. }) => Some(path),
+        _ => None,
+    }
 }
 
 /// Why queued runs wait: for each distinct need (tags, device) no online rig meets, one
@@ -78,16 +82,13 @@ pub(super) async fn waiting_reasons(
     for run in queued {
         let requires: Vec<String> =
             serde_json::from_value(run.requires.clone()).unwrap_or_default();
-        let device = device_of(&run.link).map(str::to_string);
+        let device = device_of(&run.link);
+        // A server's own workers have no tags.
         let locally = local.workers > 0
-            && requires.is_empty()
-            && device
-                .as_ref()
-                .is_none_or(|d| local.device_names.contains(d));
-        let by_agent = online.iter().any(|a| {
-            requires.iter().all(|t| a.info.tags.contains(t))
-                && device.as_ref().is_none_or(|d| a.info.devices.contains(d))
-        });
+            && rig_may_take(&[], &local.device_names, &requires, device.as_deref());
+        let by_agent = online
+            .iter()
+            .any(|a| rig_may_take(&a.info.tags, &a.info.devices, &requires, device.as_deref()));
         if locally
             || by_agent
             || reasons
@@ -118,7 +119,10 @@ pub(super) async fn waiting_reasons(
 mod tests {
     #[test]
     fn a_serial_link_names_its_device() {
-        assert_eq!(super::device_of("serial:f2808@460800"), Some("f2808"));
+        assert_eq!(
+            super::device_of("serial:f2808@460800").as_deref(),
+            Some("f2808")
+        );
         assert_eq!(super::device_of("pty"), None);
     }
 }

@@ -91,7 +91,7 @@ pub mod throwaway;
 mod types;
 
 pub use agents::{AgentInfo, AgentRow};
-pub use queue::{ClaimedRun, Claimer, Expired, Renewal};
+pub use queue::{ClaimedRun, Claimer, Expired, Renewal, rig_may_take};
 pub use sql::Dialect;
 use sql::NOW;
 

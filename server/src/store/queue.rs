@@ -39,10 +39,22 @@ pub struct Claimer<'a> {
     pub lease_ms: i64,
 }
 
+/// The one routing rule, for claims and for saying why a run waits: a rig with `tags` and the
+/// serial `devices` may take a run that requires `requires` and `device` when it has every tag
+/// and the device.
+pub fn rig_may_take(
+    tags: &[String],
+    devices: &[String],
+    requires: &[String],
+    device: Option<&str>,
+) -> bool {
+    requires.iter().all(|t| tags.contains(t))
+        && device.is_none_or(|d| devices.iter().any(|own| own == d))
+}
+
 impl Claimer<'_> {
     fn may_take(&self, requires: &[String], device: Option<&str>) -> bool {
-        requires.iter().all(|t| self.tags.contains(t))
-            && device.is_none_or(|d| self.devices.iter().any(|own| own == d))
+        rig_may_take(self.tags, self.devices, requires, device)
     }
 }
 

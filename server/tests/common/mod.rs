@@ -340,6 +340,19 @@ pub fn wait_running_run(server: &Server, id: i64) -> i64 {
     }
 }
 
+/// Run `run`'s record (`GET /api/runs/{run}`) once it is no longer running, within `timeout`.
+pub fn wait_run_stopped(server: &Server, run: i64, timeout: Duration) -> serde_json::Value {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let (_, v) = server.json("GET", &format!("/api/runs/{run}"), None);
+        if v["run"]["status"] != "running" {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "run {run} still running: {v}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 /// A real-time campaign of one `duration_s` run on the in-process link (the loop, its clock and
 /// the queue are what is under test here, not the link).
 pub fn realtime_spec(name: &str, duration_s: f64) -> String {
