@@ -131,7 +131,7 @@ impl Plan {
         check_limits(limits, &spec, count)?;
         expand::check_planned_size(&spec)?;
         if let Some(search) = &spec.search {
-            search.validate(&spec)?;
+            search.validate(&spec, limits)?;
         }
         let runs = expand::points(&spec)
             .into_iter()

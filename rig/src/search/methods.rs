@@ -2,7 +2,7 @@
 //! points (as many as there are workers, so a batch keeps every core busy) and reads back their
 //! robustness; everything is seeded, so the same spec gives the same points, in the same order.
 
-use super::{Boundary, Evaluate, Evaluated, Method, Point, SearchReport, SearchSpec};
+use super::{Baseline, Boundary, Evaluate, Evaluated, Method, Point, SearchReport, SearchSpec};
 use wiprig_plant_emulator::rng::{NoiseRng, stream};
 
 /// What has been evaluated so far.
@@ -52,7 +52,17 @@ fn close(lo: f64, hi: f64, tolerance: f64) -> bool {
     (hi - lo).abs() <= tolerance * lo.abs().max(hi.abs()).max(1e-12)
 }
 
-/// Carries out `search` (validated against its campaign) in batches of `batch` points.
+/// What one method's search of the box found.
+struct Found {
+    worst: Option<Evaluated>,
+    /// `[evaluation, best so far]` after each batch, counted from this search's start.
+    history: Vec<(u32, f64)>,
+    /// The evaluation (from 1) that first falsified, if one did.
+    first_falsified_at: Option<u32>,
+}
+
+/// Carries out `search` (validated against its campaign) in batches of `batch` points: its
+/// method over the box, then its shrink, its envelope and its baseline.
 pub fn run(
     search: &SearchSpec,
     batch: usize,
@@ -63,28 +73,82 @@ pub fn run(
         eval,
         evaluations: 0,
     };
-    let mut worst: Option<Evaluated> = None;
-    let mut history = Vec::new();
-    let mut note = |done: &[Evaluated], tally: &Tally, history: &mut Vec<(u32, f64)>| {
-        for e in done {
-            if worst.as_ref().is_none_or(|w| worse(e, w)) {
-                worst = Some(e.clone());
+    let found = search_box(search, search.method, batch, &mut tally)?;
+    let falsified = found.worst.as_ref().is_some_and(|w| w.robustness < 0.0);
+    let minimal = match (&search.shrink, &found.worst) {
+        (Some(axis), Some(w)) if falsified => Some(shrink(search, axis, w, &mut tally)?),
+        _ => None,
+    };
+    let envelope = match &search.envelope {
+        Some(env) => envelope(search, env, batch, &mut tally)?,
+        None => Vec::new(),
+    };
+    let baseline = match search.baseline {
+        Some(method) => {
+            let b = search_box(search, method, batch, &mut tally)?;
+            Some(Baseline {
+                method,
+                falsified: b.worst.as_ref().is_some_and(|w| w.robustness < 0.0),
+                first_falsified_at: b.first_falsified_at,
+                worst: b.worst,
+                history: b.history,
+            })
+        }
+        None => None,
+    };
+    Ok(SearchReport {
+        method: search.method,
+        evaluations: tally.evaluations,
+        falsified,
+        first_falsified_at: found.first_falsified_at,
+        worst: found.worst,
+        minimal,
+        envelope,
+        history: found.history,
+        baseline,
+    })
+}
+
+/// `method` over the box, to the budget (bisect: until its bracket is within the tolerance).
+fn search_box(
+    search: &SearchSpec,
+    method: Method,
+    batch: usize,
+    tally: &mut Tally,
+) -> Result<Found, String> {
+    let start = tally.evaluations;
+    let mut found = Found {
+        worst: None,
+        history: Vec::new(),
+        first_falsified_at: None,
+    };
+    let note = |done: &[Evaluated], tally: &Tally, found: &mut Found| {
+        let before = tally.evaluations - start - done.len() as u32;
+        for (i, e) in done.iter().enumerate() {
+            if e.robustness < 0.0 && found.first_falsified_at.is_none() {
+                found.first_falsified_at = Some(before + i as u32 + 1);
+            }
+            if found.worst.as_ref().is_none_or(|w| worse(e, w)) {
+                found.worst = Some(e.clone());
             }
         }
-        if let Some(w) = &worst {
-            history.push((tally.evaluations, w.robustness));
+        if let Some(w) = &found.worst {
+            found
+                .history
+                .push((tally.evaluations - start, w.robustness));
         }
     };
-    match search.method {
+    let used = |tally: &Tally| tally.evaluations - start;
+    match method {
         Method::Random | Method::Lhs => {
-            let points = if search.method == Method::Random {
+            let points = if method == Method::Random {
                 random_points(search)
             } else {
                 lhs_points(search)
             };
             for chunk in points.chunks(batch) {
                 let done = tally.run(chunk.to_vec())?;
-                note(&done, &tally, &mut history);
+                note(&done, tally, &mut found);
             }
         }
         Method::Cmaes => {
@@ -92,8 +156,8 @@ pub fn run(
             let ranges: Vec<[f64; 2]> = search.vary.values().copied().collect();
             let rng = NoiseRng::new(search.seed, stream::OTHER + 5);
             let mut es = super::cmaes::Cmaes::new(names.len(), rng);
-            while tally.evaluations < search.budget {
-                let left = (search.budget - tally.evaluations) as usize;
+            while used(tally) < search.budget {
+                let left = (search.budget - used(tally)) as usize;
                 let mut unit = es.ask();
                 unit.truncate(left);
                 let points: Vec<Point> = unit
@@ -106,7 +170,7 @@ pub fn run(
                     .collect();
                 let done = tally.run(points)?;
                 let values: Vec<f64> = done.iter().map(|e| e.robustness).collect();
-                note(&done, &tally, &mut history);
+                note(&done, tally, &mut found);
                 if values.len() < es.lambda() {
                     break;
                 }
@@ -117,16 +181,16 @@ pub fn run(
             let (name, [lo, hi]) = search.vary.iter().next().ok_or("bisect needs an axis")?;
             let at = |v: f64| vec![(name.clone(), v)];
             let ends = tally.run(vec![at(*lo), at(*hi)])?;
-            note(&ends, &tally, &mut history);
+            note(&ends, tally, &mut found);
             let (mut a, mut b) = (ends[0].clone(), ends[1].clone());
             // Only a change of verdict between the ends has a boundary to close in on.
             while (a.robustness > 0.0) != (b.robustness > 0.0)
-                && tally.evaluations < search.budget
+                && used(tally) < search.budget
                 && !close(a.point[name], b.point[name], search.tolerance)
             {
                 let mid = 0.5 * (a.point[name] + b.point[name]);
                 let m = tally.run(vec![at(mid)])?.remove(0);
-                note(std::slice::from_ref(&m), &tally, &mut history);
+                note(std::slice::from_ref(&m), tally, &mut found);
                 if (m.robustness > 0.0) == (a.robustness > 0.0) {
                     a = m;
                 } else {
@@ -135,24 +199,7 @@ pub fn run(
             }
         }
     }
-    let falsified = worst.as_ref().is_some_and(|w| w.robustness < 0.0);
-    let minimal = match (&search.shrink, &worst) {
-        (Some(axis), Some(w)) if falsified => Some(shrink(search, axis, w, &mut tally)?),
-        _ => None,
-    };
-    let envelope = match &search.envelope {
-        Some(env) => envelope(search, env, batch, &mut tally)?,
-        None => Vec::new(),
-    };
-    Ok(SearchReport {
-        method: search.method,
-        evaluations: tally.evaluations,
-        falsified,
-        worst,
-        minimal,
-        envelope,
-        history,
-    })
+    Ok(found)
 }
 
 /// `budget` uniform points in the box.

@@ -88,6 +88,10 @@ pub struct SearchSpec {
     pub tolerance: f64,
     #[serde(default)]
     pub envelope: Option<EnvelopeSpec>,
+    /// A second method (`random` or `lhs`) run over the same box with the same budget and
+    /// seed after the search, so its convergence can be compared with a baseline's.
+    #[serde(default)]
+    pub baseline: Option<Method>,
 }
 
 fn default_tolerance() -> f64 {
@@ -132,10 +136,22 @@ impl SearchSpec {
     }
 
     /// Checks the section against its campaign, naming the field at fault: every varied name
-    /// is an axis or a path that is there, every range is `[low, high]` with low < high, and
-    /// the scenario has criteria to be judged by.
-    pub fn validate(&self, spec: &CampaignSpec) -> Result<usize, SpecError> {
+    /// is an axis or a path that is there, every range is `[low, high]` with low < high and
+    /// makes runs within `limits` at both ends, the campaign is lockstep, and the scenario has
+    /// criteria to be judged by. Returns the searched scenario's index.
+    pub fn validate(
+        &self,
+        spec: &CampaignSpec,
+        limits: &crate::plan::Limits,
+    ) -> Result<usize, SpecError> {
         let scenario = self.scenario_index(spec)?;
+        if spec.timing.mode != crate::spec::TimingMode::Lockstep {
+            return Err(bad(
+                "timing.mode",
+                "a search runs lockstep (its runs are many, independent and reproducible); \
+                 replay a case it finds in real time with `wiprig run --from-search`",
+            ));
+        }
         if spec.scenarios[scenario].criteria.is_empty() {
             return Err(bad(
                 "search.scenario",
@@ -157,19 +173,14 @@ impl SearchSpec {
             // Both ends must make a run the plant can take (a weight it cannot hold, a
             // negative duration): refused now, not as a failed evaluation later.
             for v in [*lo, *hi] {
-                crate::plan::Plan::at_points(
-                    spec,
-                    scenario,
-                    &[vec![(name.clone(), v)]],
-                    &crate::plan::Limits::default(),
-                )
-                .map_err(|e| bad(field.clone(), format!("at {v}: {}: {}", e.field, e.reason)))?;
+                check_point(spec, scenario, limits, &field, &[(name.clone(), v)])?;
             }
         }
-        if !(1..=MAX_EVALUATIONS).contains(&self.budget) {
+        let most = (MAX_EVALUATIONS as usize).min(limits.max_runs) as u32;
+        if !(1..=most).contains(&self.budget) {
             return Err(bad(
                 "search.budget",
-                format!("must be in 1..={MAX_EVALUATIONS}, got {}", self.budget),
+                format!("must be in 1..={most}, got {}", self.budget),
             ));
         }
         if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 0.5) {
@@ -182,6 +193,14 @@ impl SearchSpec {
             return Err(bad(
                 "search.method",
                 format!("bisect varies one axis, `vary` names {}", self.vary.len()),
+            ));
+        }
+        if let Some(b) = self.baseline
+            && !matches!(b, Method::Random | Method::Lhs)
+        {
+            return Err(bad(
+                "search.baseline",
+                format!("must be `random` or `lhs`, got {b:?}"),
             ));
         }
         if let Some(axis) = &self.shrink
@@ -215,6 +234,20 @@ impl SearchSpec {
             if *x == env.y {
                 return Err(bad("search.envelope.y", "is the same axis as `x`"));
             }
+            // Each x value with y's range: runs the plant can take, within the limits.
+            let [y_lo, y_hi] = self.vary[&env.y];
+            for (i, v) in values.iter().enumerate() {
+                for y in [y_lo, y_hi] {
+                    let point = [(x.clone(), *v), (env.y.clone(), y)];
+                    check_point(
+                        spec,
+                        scenario,
+                        limits,
+                        &format!("search.envelope.x.{x}[{i}]"),
+                        &point,
+                    )?;
+                }
+            }
             if !(2..=100).contains(&env.grid) {
                 return Err(bad("search.envelope.grid", "must be in 2..=100"));
             }
@@ -228,6 +261,27 @@ impl SearchSpec {
     }
 }
 
+/// Whether `point` makes a run of the scenario the plant can take within `limits` (a weight
+/// it cannot hold, a negative duration, a scenario over the length limit): refused now, naming
+/// `field`, not as a failed evaluation later.
+fn check_point(
+    spec: &CampaignSpec,
+    scenario: usize,
+    limits: &crate::plan::Limits,
+    field: &str,
+    point: &[(String, f64)],
+) -> Result<(), SpecError> {
+    crate::plan::Plan::at_points(spec, scenario, &[point.to_vec()], limits)
+        .map(drop)
+        .map_err(|e| {
+            let at: Vec<String> = point.iter().map(|(n, v)| format!("{n}={v}")).collect();
+            bad(
+                field,
+                format!("at {}: {}: {}", at.join(", "), e.field, e.reason),
+            )
+        })
+}
+
 fn check_axis(field: &str, name: &str) -> Result<(), SpecError> {
     if spec_path::is_path(name) {
         return Ok(());
@@ -237,6 +291,32 @@ fn check_axis(field: &str, name: &str) -> Result<(), SpecError> {
     }
     crate::sweep::check_name(field.rsplit_once('.').map_or(field, |(f, _)| f), name)
         .map_err(|e| bad(field, e.reason))
+}
+
+/// The campaign that replays a case a search found: scenario `scenario` of `campaign` alone,
+/// at `point`, applied as the search applied it; named `NAME/PICK`. Its link, firmware and
+/// timing are the campaign's until the caller changes them (a replay on the C firmware, the
+/// pty link, the board in real time).
+pub fn replay_spec(
+    campaign: &CampaignSpec,
+    scenario: usize,
+    point: &BTreeMap<String, f64>,
+    pick: &str,
+) -> Result<CampaignSpec, SpecError> {
+    let mut spec = campaign.clone();
+    spec.search = None;
+    let point: Point = point.iter().map(|(n, v)| (n.clone(), *v)).collect();
+    let plan =
+        crate::plan::Plan::at_points(&spec, scenario, &[point], &crate::plan::Limits::default())
+            .map_err(|e| {
+                bad(
+                    format!("{pick}.point"),
+                    format!("{}: {}", e.field, e.reason),
+                )
+            })?;
+    let mut replay = plan.runs[0].spec().clone();
+    replay.name = format!("{}/{pick}", campaign.name);
+    Ok(replay)
 }
 
 /// A point: a value for each varied name.
@@ -280,7 +360,24 @@ pub struct SearchReport {
     pub worst: Option<Evaluated>,
     pub minimal: Option<Evaluated>,
     pub envelope: Vec<Boundary>,
+    /// The evaluation (from 1) of the main search that first falsified, if one did: the
+    /// measure falsification tools are compared by.
+    pub first_falsified_at: Option<u32>,
     /// `[evaluation, best robustness so far]` after each batch of the main search.
+    pub history: Vec<(u32, f64)>,
+    /// The baseline's search of the same box, when one was asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<Baseline>,
+}
+
+/// What the baseline method found over the same box and budget.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Baseline {
+    pub method: Method,
+    pub falsified: bool,
+    pub first_falsified_at: Option<u32>,
+    pub worst: Option<Evaluated>,
+    /// `[evaluation, best robustness so far]`, counted from the baseline's start.
     pub history: Vec<(u32, f64)>,
 }
 

@@ -113,7 +113,7 @@ pub(super) async fn create(
 
 /// Validates, plans and stores a campaign, then runs it in the background: 202 with its
 /// location. Shared by create and rerun.
-async fn start(
+pub(super) async fn start(
     state: &AppState,
     spec: CampaignSpec,
     preset: Option<&str>,
@@ -131,16 +131,20 @@ async fn start(
     // Validated, limited, budgeted and expanded once: a bad sweep point, a link that cannot
     // carry the loop or a run over the limits is a 400 now, not a failed run later.
     let plan = Plan::build(spec, &state.config.limits.plan_limits())?;
-    let documents = PlanDocuments::of(&plan)?;
-    // One transaction: a storage fault leaves neither a campaign nor any of its runs behind.
-    let (id, run_ids) = state
-        .store
-        .create_campaign_with_runs(&documents.campaign(&plan, preset), &documents.runs(&plan))
-        .await?;
-    drop(documents);
-    drop(run_ids);
-    // The runs are in the database's queue now; whoever is free takes them.
-    state.runner.wake();
+    let id = if plan.spec.search.is_some() {
+        // A search: its runs are made batch by batch, by the replica that drives it.
+        super::search::store_search(state, &plan, preset).await?
+    } else {
+        let documents = PlanDocuments::of(&plan)?;
+        // One transaction: a storage fault leaves neither a campaign nor any of its runs.
+        let (id, _runs) = state
+            .store
+            .create_campaign_with_runs(&documents.campaign(&plan, preset), &documents.runs(&plan))
+            .await?;
+        // The runs are in the database's queue now; whoever is free takes them.
+        state.runner.wake();
+        id
+    };
     let location = format!("/api/campaigns/{id}");
     Ok((
         StatusCode::ACCEPTED,
@@ -176,7 +180,10 @@ async fn resolve_serial(state: &AppState, link: &mut LinkKind) -> Result<(), Api
 }
 
 /// The campaign a path names: 400 for an id that is not a number, 404 for an unknown one.
-async fn campaign_by_id(state: &AppState, id: &str) -> Result<crate::store::CampaignRow, ApiError> {
+pub(super) async fn campaign_by_id(
+    state: &AppState,
+    id: &str,
+) -> Result<crate::store::CampaignRow, ApiError> {
     let id: CampaignId = id
         .parse()
         .map_err(|_| ApiError::bad_request("id", format!("`{id}` is not a campaign id")))?;
@@ -328,7 +335,12 @@ pub(super) async fn get_one(
         })
         .collect();
     let waiting = super::rigs::waiting_reasons(&state, &runs_rows).await?;
+    // A search's progress (its report once done) comes with it, for the page's plots.
+    let search = match campaign.kind {
+        crate::store::CampaignKind::Search => state.store.search_state(id).await?,
+        crate::store::CampaignKind::Runs => None,
+    };
     Ok(Json(
-        json!({"campaign": campaign, "runs": runs, "waiting": waiting}),
+        json!({"campaign": campaign, "runs": runs, "waiting": waiting, "search": search}),
     ))
 }

@@ -19,6 +19,7 @@ pub mod openapi;
 mod presets;
 mod rigs;
 mod runs;
+mod search;
 mod send_deadline;
 pub mod series_cache;
 
@@ -98,6 +99,8 @@ pub(crate) fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(campaigns::get_one))
         .routes(routes!(campaigns::cancel))
         .routes(routes!(campaigns::rerun))
+        .routes(routes!(search::report))
+        .routes(routes!(search::replay))
         .routes(routes!(runs::get_one))
         .routes(routes!(runs::series))
         .routes(routes!(runs::series_csv))

@@ -128,10 +128,9 @@ fn from_search(report: &std::path::Path, pick: &str) -> anyhow::Result<CampaignS
     let campaign = v.get("campaign").ok_or_else(|| {
         anyhow::anyhow!("{what}: campaign: not a report of `wiprig search --json`")
     })?;
-    let mut spec = CampaignSpec::parse(&campaign.to_string()).with_context(|| what.clone())?;
-    spec.search = None;
+    let spec = CampaignSpec::parse(&campaign.to_string()).with_context(|| what.clone())?;
     let scenario = v["scenario"].as_u64().unwrap_or(0) as usize;
-    let point: Vec<(String, f64)> = match v[pick]["point"].as_object() {
+    let point: std::collections::BTreeMap<String, f64> = match v[pick]["point"].as_object() {
         Some(p) => p
             .iter()
             .map(|(k, x)| {
@@ -144,11 +143,7 @@ fn from_search(report: &std::path::Path, pick: &str) -> anyhow::Result<CampaignS
             .collect::<anyhow::Result<_>>()?,
         None => anyhow::bail!("{what}: {pick}: the search found no such case"),
     };
-    let plan = Plan::at_points(&spec, scenario, &[point], &Limits::default())
-        .with_context(|| format!("{what}: {pick}"))?;
-    let mut replay = plan.runs[0].spec().clone();
-    replay.name = format!("{}/{pick}", spec.name);
-    Ok(replay)
+    crate::rig::search::replay_spec(&spec, scenario, &point, pick).with_context(|| what.clone())
 }
 
 /// `wiprig run`'s sink: with `--csv-dir`, each run's series, written as CSV when the run ends

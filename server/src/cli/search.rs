@@ -38,10 +38,9 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
     if let Some(budget) = args.budget {
         search.budget = budget;
     }
-    let scenario = search.validate(&spec).context("campaign")?;
-    if spec.timing.mode != crate::rig::spec::TimingMode::Lockstep {
-        anyhow::bail!("timing.mode: a search runs lockstep (its runs are many and independent)");
-    }
+    let scenario = search
+        .validate(&spec, &crate::rig::plan::Limits::default())
+        .context("campaign")?;
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))

@@ -141,6 +141,8 @@ impl Runner {
             if round.is_multiple_of(SETTLE_EVERY_ROUNDS) {
                 let _ = store.settle_campaigns().await;
             }
+            // Searches whose driver died (or that none has taken yet).
+            self.take_searches().await;
             match store.expire_leases(self.inner.config.max_attempts).await {
                 Ok(expired) => {
                     for id in &expired.requeued {

@@ -17,6 +17,7 @@ pub mod live;
 mod live_relay;
 mod persist;
 pub mod record;
+pub mod search;
 pub mod sink;
 
 use crate::rig::link::SerialDevices;
@@ -71,6 +72,8 @@ struct Inner {
     tracker: TaskTracker,
     /// The host's real-time check, as `/api/health` shows it.
     host: Mutex<serde_json::Value>,
+    /// Searches this replica drives now (see [`search`]).
+    searches_driven: std::sync::atomic::AtomicUsize,
 }
 
 impl Runner {
@@ -90,6 +93,7 @@ impl Runner {
                 shutdown: CancellationToken::new(),
                 tracker: TaskTracker::new(),
                 host: Mutex::new(serde_json::json!({"status": "off"})),
+                searches_driven: Default::default(),
             }),
         };
         runner.start();

@@ -98,7 +98,7 @@ use sql::NOW;
 use error::invalid;
 use types::{CampaignRaw, RunRaw};
 
-const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.status, \
+const CAMPAIGN_SELECT: &str = "SELECT c.id, c.name, c.preset, c.spec, c.seed, c.status, c.kind, \
      c.created_at, c.started_at, c.finished_at, c.error, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id) AS runs_total, \
      (SELECT count(*) FROM runs r WHERE r.campaign_id = c.id \
@@ -546,3 +546,7 @@ macro_rules! insert_run {
     };
 }
 use insert_run;
+
+// After `insert_run!`, which it uses (a macro is in scope only below its definition).
+mod search;
+pub use search::{SearchEvaluation, SearchHold};

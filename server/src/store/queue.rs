@@ -14,8 +14,9 @@
 //!   so it goes back in the queue (its partial series dropped when it is claimed again), up to
 //!   a number of attempts; a real-time or serial run cannot be replayed as it was, so it ends
 //!   `interrupted` with its data so far.
-//! - **Settling:** a campaign ends (`completed`, or `cancelled` if cancel was asked) once none
-//!   of its runs is queued or running, whoever finished the last one.
+//! - **Settling:** a campaign of runs ends (`completed`, or `cancelled` if cancel was asked)
+//!   once none of its runs is queued or running, whoever finished the last one. A search is
+//!   between batches whenever that is so: only its driver ends it (see [`super::search`]).
 
 use super::sql::{FOR_UPDATE, NOW_MS};
 use super::*;
@@ -354,7 +355,7 @@ impl Store {
                 "UPDATE campaigns SET \
                    status = CASE WHEN cancelled_at IS NOT NULL THEN 'cancelled' ELSE 'completed' END, \
                    started_at = coalesce(started_at, {NOW}), finished_at = {NOW} \
-                 WHERE status IN ('queued', 'running') \
+                 WHERE status IN ('queued', 'running') AND kind = 'runs' \
                    AND EXISTS (SELECT 1 FROM runs r WHERE r.campaign_id = campaigns.id) \
                    AND NOT EXISTS (SELECT 1 FROM runs r WHERE r.campaign_id = campaigns.id \
                                    AND r.status IN ('queued', 'running'))"

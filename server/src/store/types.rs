@@ -69,6 +69,15 @@ status_enum!(
     }
 );
 
+status_enum!(
+    /// What a campaign is: a plan of runs, or a worst-case search whose runs its driver
+    /// creates batch by batch.
+    CampaignKind {
+        Runs => "runs",
+        Search => "search",
+    }
+);
+
 impl CampaignStatus {
     pub fn is_terminal(self) -> bool {
         matches!(self, Self::Completed | Self::Cancelled | Self::Failed)
@@ -90,6 +99,7 @@ pub struct CampaignRow {
     pub spec: Value,
     pub seed: u64,
     pub status: CampaignStatus,
+    pub kind: CampaignKind,
     pub created_at: String,
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
@@ -237,6 +247,7 @@ pub(super) struct CampaignRaw {
     spec: String,
     seed: i64,
     status: String,
+    kind: String,
     created_at: String,
     started_at: Option<String>,
     finished_at: Option<String>,
@@ -263,6 +274,7 @@ impl CampaignRaw {
                 .status
                 .parse()
                 .map_err(|_| corrupt_status(&self.status))?,
+            kind: self.kind.parse().map_err(|_| corrupt_status(&self.kind))?,
             created_at: self.created_at,
             started_at: self.started_at,
             finished_at: self.finished_at,
