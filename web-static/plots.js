@@ -19,16 +19,16 @@ export const COLORS = {
 
 const hook = () => (window.wiprig ||= { plots: {}, ready: null, events: [] });
 
-function register(name, u) {
+export function register(name, u) {
   hook().plots[name] = u;
 }
 
-function unregister(name, u) {
+export function unregister(name, u) {
   if (hook().plots[name] === u) delete hook().plots[name];
 }
 
 /** Resizes a plot with its container (a laptop screen or a wide monitor). */
-function autosize(u, el, height) {
+export function autosize(u, el, height) {
   const ro = new ResizeObserver(() => {
     const w = Math.max(320, Math.floor(el.clientWidth));
     if (Math.abs(w - u.width) > 1) u.setSize({ width: w, height });
@@ -40,7 +40,7 @@ function autosize(u, el, height) {
 const axisFont = "12px system-ui, sans-serif";
 const labelFont = "bold 12px system-ui, sans-serif";
 
-function axis(label, extra) {
+export function axis(label, extra) {
   return {
     label,
     font: axisFont,
@@ -53,7 +53,7 @@ function axis(label, extra) {
 }
 
 /** The element a plot draws into, named (`data-plot`) for the tests and the styles. */
-function plotElement(container, name) {
+export function plotElement(container, name) {
   const el = document.createElement("div");
   el.className = "plot";
   el.dataset.plot = name;
@@ -62,7 +62,7 @@ function plotElement(container, name) {
 }
 
 /** Undoes what mounting a plot did: its resize observer, its test registration, the plot. */
-function teardown(name, u, ro) {
+export function teardown(name, u, ro) {
   ro.disconnect();
   unregister(name, u);
   u.destroy();

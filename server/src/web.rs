@@ -36,6 +36,16 @@ pub const ASSETS: &[Asset] = &[
     asset!("/plots.js", "plots.js", "text/javascript; charset=utf-8"),
     asset!("/util.js", "util.js", "text/javascript; charset=utf-8"),
     asset!(
+        "/search-plots.js",
+        "search-plots.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
+        "/views/search.js",
+        "views/search.js",
+        "text/javascript; charset=utf-8"
+    ),
+    asset!(
         "/views/campaigns.js",
         "views/campaigns.js",
         "text/javascript; charset=utf-8"

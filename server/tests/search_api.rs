@@ -145,31 +145,31 @@ fn a_search_campaign_stores_every_evaluation_and_reports_what_the_cli_does() {
 
     // A case found replays as a new campaign: on the same link it gives the same robustness;
     // on the pty link (the firmware as its own process) it runs and is judged.
-    let worst = &report["worst"];
+    let minimal = &report["minimal"];
     let (code, v) = server.json(
         "POST",
         &format!("/api/campaigns/{id}/replay"),
-        Some(r#"{"pick": "worst"}"#),
+        Some(r#"{"pick": "minimal"}"#),
     );
     assert_eq!(code, 202, "{v}");
     let replay = common::wait_done(&server, v["id"].as_i64().unwrap());
     let run = replay["runs"][0]["id"].as_i64().unwrap();
     let (_, r) = server.json("GET", &format!("/api/runs/{run}"), None);
     assert_eq!(
-        r["run"]["metrics"]["robustness"], worst["robustness"],
+        r["run"]["metrics"]["robustness"], minimal["robustness"],
         "{r}"
     );
     let (code, v) = server.json(
         "POST",
         &format!("/api/campaigns/{id}/replay"),
-        Some(r#"{"pick": "minimal", "link": "pty"}"#),
+        Some(r#"{"pick": "worst", "link": "pty"}"#),
     );
     assert_eq!(code, 202, "{v}");
     let replay = common::wait_done(&server, v["id"].as_i64().unwrap());
     assert_eq!(replay["runs"][0]["status"], "completed", "{replay}");
     assert_eq!(
         replay["runs"][0]["verdict"], "fail",
-        "the minimal push fails: {replay}"
+        "the worst push fails: {replay}"
     );
 
     // Refusals name the field.

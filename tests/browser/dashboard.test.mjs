@@ -20,6 +20,7 @@ import path from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
 import { budgetTests, withFixture } from "./budget.mjs";
+import { searchTests } from "./search.mjs";
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, "../..");
@@ -608,6 +609,9 @@ test("timing view: jitter histogram and overruns of the real-time run", async ()
 
 // The rig's timing budget: invalid runs, stalls, the host check (tests/browser/budget.mjs).
 budgetTests({ page: () => page, ids, open, apiJson, shot, assertNoPageErrors });
+
+// A worst-case search's page (tests/browser/search.mjs).
+searchTests({ page: () => page, ids, open, apiJson, waitCampaign, shot, assertNoPageErrors });
 
 test("live view of a finished run ends at once with its status", async () => {
   await open(`#/live/${ids.runOn}`);

@@ -1,9 +1,11 @@
 // #/campaign/ID: a campaign's header (progress, verdict counts, firmware, spec) and its runs with
 // their sweep point, verdict (an invalid run with its reason), headline metrics and the rig each
-// ran on; the runs waiting for a rig no one has, with why; polled while the campaign is not over.
+// ran on; the runs waiting for a rig no one has, with why; a search's plots and cases (see
+// search.js); polled while the campaign is not over.
 
 import { api, h, num, date, elapsed, badge, runVerdictBadge, verdictCounts, withUnit, headlineMetrics, TERMINAL_CAMPAIGN } from "../util.js";
 import { section, metaList, messageBox, firmwareText, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
+import { searchPanel } from "./search.js";
 
 export async function campaignView(root, [id], ctx) {
   const msg = messageBox();
@@ -13,9 +15,13 @@ export async function campaignView(root, [id], ctx) {
   const waiting = h("div", { class: "message message-info", id: "waiting", role: "status", "aria-live": "polite" });
   // The headline metrics' columns: the campaign record's `summary` of each run has them.
   const headline = headlineMetrics();
+  // A search's section (made on the first load, when the campaign's kind is known).
+  const searchSlot = h("div");
+  let search = null;
   root.append(
     head,
     msg.el,
+    searchSlot,
     section(
       "Runs",
       waiting,
@@ -39,7 +45,14 @@ export async function campaignView(root, [id], ctx) {
   let lastKey = "";
   let lastWaitKey = "[]";
   async function refresh() {
-    const { campaign: c, runs, waiting: reasons } = await api(`/api/campaigns/${id}`, { signal: ctx.signal });
+    const { campaign: c, runs, waiting: reasons, search: progress } = await api(`/api/campaigns/${id}`, { signal: ctx.signal });
+    if (c.kind === "search") {
+      if (!search) {
+        search = searchPanel(c, msg, ctx);
+        searchSlot.append(search.el);
+      }
+      search.update(c, progress, runs);
+    }
     // (an older server sends no `waiting`; the live region is rewritten only when it changes)
     const waits = Array.isArray(reasons) ? reasons.map(String) : [];
     const waitKey = JSON.stringify(waits);

@@ -153,3 +153,42 @@ fn cmaes_falsifies_with_fewer_evaluations_than_random_search_on_a_narrow_failure
     let (es, random) = (median(Method::Cmaes), median(Method::Random));
     assert!(es < random, "cmaes {es} vs random {random}");
 }
+
+#[test]
+fn the_baseline_searches_the_same_box_with_its_own_count_and_first_falsification() {
+    let mut s = spec(Method::Cmaes);
+    s.shrink = None;
+    s.envelope = None;
+    s.baseline = Some(Method::Random);
+    let report = run(&s, 3, &mut Linear { calls: 0 }).unwrap();
+    let baseline = report.baseline.clone().unwrap();
+    // Same budget each, counted from each one's own start.
+    assert_eq!(report.evaluations, 2 * s.budget);
+    assert_eq!(report.history.last().unwrap().0, s.budget);
+    assert_eq!(baseline.history.last().unwrap().0, s.budget);
+    // The baseline is exactly a random search of its own.
+    let mut alone = s.clone();
+    alone.method = Method::Random;
+    alone.baseline = None;
+    let random = run(&alone, 3, &mut Linear { calls: 0 }).unwrap();
+    assert_eq!(baseline.history, random.history);
+    assert_eq!(baseline.worst, random.worst);
+    assert_eq!(baseline.first_falsified_at, random.first_falsified_at);
+    // The first falsification is the first point whose robustness is negative, counted from 1.
+    let first = random.first_falsified_at.unwrap();
+    let points = {
+        struct Record(Vec<f64>);
+        impl Evaluate for Record {
+            fn evaluate(&mut self, p: &[Point]) -> Result<Vec<(f64, Option<i64>)>, String> {
+                let got = Linear { calls: 0 }.evaluate(p)?;
+                self.0.extend(got.iter().map(|(r, _)| *r));
+                Ok(got)
+            }
+        }
+        let mut r = Record(Vec::new());
+        run(&alone, 3, &mut r).unwrap();
+        r.0
+    };
+    assert!(points[first as usize - 1] < 0.0);
+    assert!(points[..first as usize - 1].iter().all(|r| *r >= 0.0));
+}

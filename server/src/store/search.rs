@@ -76,6 +76,21 @@ impl Store {
         owner: &str,
         lease_ms: i64,
     ) -> Result<Option<CampaignId>, StoreError> {
+        // Every replica looks twice a second: a read first, so that no search to take costs
+        // no write transaction (SQLite's one writer is the runs' and the API's).
+        let any: Option<i64> = on_pool!(self, reader, |pool| {
+            sqlx::query_scalar(sqlf!(
+                self,
+                "SELECT id FROM campaigns WHERE kind = 'search' \
+                   AND status IN ('queued', 'running') \
+                   AND (driver_expires_ms IS NULL OR driver_expires_ms < {NOW_MS}) LIMIT 1"
+            ))
+            .fetch_optional(pool)
+            .await?
+        });
+        if any.is_none() {
+            return Ok(None);
+        }
         in_write_tx!(self, |tx| {
             let id: Option<i64> = sqlx::query_scalar(sqlf!(
                 self,
