@@ -306,6 +306,33 @@ pub(super) async fn series_csv(
     Ok(([(header::CONTENT_TYPE, "text/csv")], body))
 }
 
+#[utoipa::path(get, path = "/api/runs/{id}/series.mcap", tag = "runs",
+    params(("id" = i64, Path, description = "Run id")),
+    responses((status = 200, description = "The run as an MCAP file (streamed, zstd chunks): every channel a topic `/wiprig/<channel>` of JSON messages `{\"value\": x}` with a jsonschema, log time = rig time in ns; `/wiprig/state` with every channel of a sample; `/wiprig/events` with stalls and DUT fault reports; the run's documents as metadata and JSON attachments. A run with no samples yet gives a valid file with every topic and no messages.", content_type = "application/octet-stream", body = Vec<u8>),
+              (status = 400, description = "A malformed id; `error.field` names it", body = ErrorBody), (status = 404, description = "No such id", body = ErrorBody),
+              (status = 500, description = "A stored document of the run cannot be exported (`error.code` `export`)", body = ErrorBody)))]
+pub(super) async fn series_mcap(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<impl IntoResponse, ApiError> {
+    let id = run_id(&id)?;
+    let run = state
+        .store
+        .get_run(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("run", id))?;
+    let body = super::runs_mcap::stream(state, run).await?;
+    // MCAP has no registered media type: a download of bytes, named for the run.
+    let disposition = format!("attachment; filename=\"run-{id}.mcap\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        body,
+    ))
+}
+
 /// Chunks of the store per CSV part: ~2.5 MB of text, so an export holds a few parts in memory
 /// however long the run (a whole 10 kHz, 600 s run would be ~1.4 GB of CSV).
 const CSV_PART_CHUNKS: usize = 2;
@@ -313,7 +340,7 @@ const CSV_PART_CHUNKS: usize = 2;
 /// The `[from, to)` windows of the CSV's parts: cut at chunk starts (so no chunk is decoded
 /// twice), the first and last open so nothing before or after is missed (a running run's last
 /// part includes what was stored since `t` was read).
-async fn csv_windows(
+pub(super) async fn csv_windows(
     state: &AppState,
     id: RunId,
 ) -> Result<Vec<(Option<f64>, Option<f64>)>, ApiError> {
