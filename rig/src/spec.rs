@@ -287,6 +287,10 @@ pub struct CampaignSpec {
     /// A worst-case search over one scenario (`wiprig search`; see [`crate::search`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub search: Option<crate::search::SearchSpec>,
+    /// `wiprig gate`'s limits where the metrics table's tolerances are not this campaign's:
+    /// `{"max_tilt_deg": {"p95_worse_by_at_most": 0.5}}` (see [`crate::gate`]).
+    #[serde(default, skip_serializing_if = "crate::gate::GateSpec::is_empty")]
+    pub gate: crate::gate::GateSpec,
 }
 
 fn default_link() -> LinkKind {
@@ -382,12 +386,25 @@ impl CampaignSpec {
         let de = &mut serde_json::Deserializer::from_str(text);
         let spec: CampaignSpec = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
+            let inner = e.into_inner();
+            // A syntax error has no field of its own: the path ends in `?` (the key serde was
+            // about to read). Name the object it is in, and say it is the JSON that is wrong.
+            let syntax = inner.is_syntax() || inner.is_eof();
+            let path = if syntax {
+                path.trim_end_matches('?').trim_end_matches('.').to_string()
+            } else {
+                path
+            };
             let field = if path.is_empty() || path == "." {
                 "campaign".to_string()
             } else {
                 path
             };
-            bad(field, e.into_inner().to_string())
+            if syntax {
+                bad(field, format!("not valid JSON: {inner}"))
+            } else {
+                bad(field, inner.to_string())
+            }
         })?;
         Ok(spec)
     }
@@ -482,6 +499,7 @@ impl CampaignSpec {
             ));
         }
         self.controller.validate("controller")?;
+        crate::gate::spec::validate(&self.gate)?;
         self.validate_firmware("firmware", self.firmware.as_deref())?;
         self.sweep.validate()?;
         if self.scenarios.is_empty() {

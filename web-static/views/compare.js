@@ -1,7 +1,9 @@
 // #/compare?a=run:ID|campaign:ID&b=...: two runs, or two campaigns run by run (matched by
-// label), metric by metric with regressions and improvements marked, and the invalid runs it
-// left out named with their reason; two runs also get their pitch, wheel angle and torque
-// estimate overlaid.
+// label), metric by metric with regressions and improvements marked by `wiprig gate`'s rule (a
+// change within the metric's tolerance is the same), sweeps as distributions, a warning for
+// runs of different lengths, and the invalid runs it left out named with their reason; two
+// runs also get their pitch, wheel angle and torque estimate overlaid. Each side is typed or
+// picked from the campaigns and their runs.
 
 import { api, h, num, date, unitOf, badge, runVerdictBadge, verdictCounts, hashQuery } from "../util.js";
 import { timePlot, COLORS } from "../plots.js";
@@ -59,15 +61,42 @@ function excludedNote(excluded) {
   );
 }
 
-/** One side's kind (run or campaign) and id, as a fieldset. */
-function sideInput(label, name, value) {
+/**
+ * One side's kind (run or campaign) and id, as a fieldset: the id typed, or picked from the
+ * campaigns (`/api/campaigns`) and, for a run, that campaign's runs. The id field stays the
+ * one value the form submits; the pickers fill it.
+ */
+function sideInput(label, name, value, campaigns, signal) {
   const [kind, id] = (value || "run:").split(":");
   const kindSel = h("select", { id: `${name}-kind`, "aria-label": `${label}: kind` },
     h("option", { value: "run", selected: kind === "run" }, "run"),
     h("option", { value: "campaign", selected: kind === "campaign" }, "campaign"));
   const idInput = h("input", { id: `${name}-id`, type: "number", min: 1, value: id || "", required: true, "aria-label": `${label}: id`, size: 6 });
+  const campaignSel = h("select", { id: `${name}-campaign`, "aria-label": `${label}: pick a campaign` },
+    h("option", { value: "" }, "— pick a campaign —"),
+    campaigns.map((c) => h("option", { value: String(c.id) }, `#${c.id} ${c.name} (${c.status}, ${c.runs_total} run${c.runs_total === 1 ? "" : "s"})`)));
+  const runSel = h("select", { id: `${name}-run`, "aria-label": `${label}: pick a run of the campaign`, disabled: true },
+    h("option", { value: "" }, "— then a run —"));
+  const fillRuns = async () => {
+    runSel.replaceChildren(h("option", { value: "" }, "— then a run —"));
+    runSel.disabled = true;
+    if (!campaignSel.value || kindSel.value !== "run") return;
+    const { runs } = await api(`/api/campaigns/${campaignSel.value}`, { signal });
+    runSel.append(...runs.map((r) => h("option", { value: String(r.id) }, `run ${r.id}: ${r.label}${r.verdict ? ` (${r.verdict})` : ""}`)));
+    runSel.disabled = false;
+  };
+  campaignSel.addEventListener("change", async () => {
+    if (kindSel.value === "campaign") idInput.value = campaignSel.value;
+    await fillRuns();
+    campaignSel.dataset.ready = campaignSel.value;
+  });
+  runSel.addEventListener("change", () => { if (runSel.value) idInput.value = runSel.value; });
+  kindSel.addEventListener("change", () => {
+    if (kindSel.value === "campaign" && campaignSel.value) idInput.value = campaignSel.value;
+    fillRuns();
+  });
   return {
-    el: h("fieldset", { class: "side" }, h("legend", {}, label), kindSel, idInput),
+    el: h("fieldset", { class: "side" }, h("legend", {}, label), kindSel, idInput, " or ", campaignSel, runSel),
     value: () => `${kindSel.value}:${idInput.value}`,
     set(v) {
       const [k, i] = v.split(":");
@@ -77,12 +106,54 @@ function sideInput(label, name, value) {
   };
 }
 
+/** A change and its tolerance, as the row's last cell: within the tolerance is "same". */
+function changeCell(m) {
+  const tol = m.tolerance === null || m.tolerance === undefined ? null : `±${num(m.tolerance, 4)} ${unitOf(m.metric)}`;
+  if (m.change === "same") return h("span", { class: "muted", title: tol ? `within the tolerance ${tol}` : "unchanged" }, tol ? `same (within ${tol})` : "same");
+  return badge(m.change === "regression" ? "regression ▼" : m.change === "improvement" ? "improvement ▲" : "changed", m.change);
+}
+
+/** What makes the comparison doubtful (runs of different lengths); null when nothing does. */
+function warningsNote(warnings) {
+  if (!warnings.length) return null;
+  return h("div", { class: "banner banner-invalid", id: "compare-warnings", role: "note" },
+    h("strong", {}, "Compared with a warning: "),
+    h("ul", {}, warnings.map((w) => h("li", {}, w))));
+}
+
+/** The gate's per-scenario comparison of distributions (sweeps): medians, p95s and CIs. */
+function distributions(groups, confidence) {
+  const dist = groups.filter((g) => g.kind === "distribution");
+  if (!dist.length) return null;
+  const ci = (s) => (s.ci ? ` [${num(s.ci[0], 3)}, ${num(s.ci[1], 3)}]` : "");
+  return h("div", { id: "compare-distributions" }, dist.map((g) => h(
+    "div",
+    { class: "table-wrap", dataset: { scenario: g.scenario } },
+    h("h3", {}, `${g.scenario}: ${g.baseline_runs} vs ${g.candidate_runs} runs (median and p95, ${num(100 * confidence, 3)} % bootstrap CI of B − A)`),
+    h("table", { class: "data compact compare" },
+      h("thead", {}, h("tr", {}, ["Metric", "A median / p95", "B median / p95", "Δ median [CI]", "Δ p95 [CI]", "Tolerance", ""].map((c) => h("th", { scope: "col" }, c)))),
+      h("tbody", {}, g.metrics.map((m) => h(
+        "tr",
+        { class: `change-${m.verdict}`, dataset: { metric: m.metric, verdict: m.verdict } },
+        h("td", {}, `${m.metric} [${m.unit}]`),
+        h("td", { class: "num" }, `${num(m.baseline.median, 4)} / ${num(m.baseline.p95, 4)}`),
+        h("td", { class: "num" }, `${num(m.candidate.median, 4)} / ${num(m.candidate.p95, 4)}`),
+        h("td", { class: "num" }, `${num(m.median.delta, 3)}${ci(m.median)}`),
+        h("td", { class: "num" }, m.p95 ? `${num(m.p95.delta, 3)}${ci(m.p95)}` : "—"),
+        h("td", { class: "num" }, m.median.tolerance ? num(m.median.tolerance.value, 4) : "—"),
+        h("td", {}, changeCell({ metric: m.metric, change: m.verdict, tolerance: m.median.tolerance && m.median.tolerance.value })),
+      )))),
+  )));
+}
+
 export async function compareView(root, _params, ctx) {
   const q = hashQuery();
   const a = q.get("a") || "";
   const b = q.get("b") || "";
-  const sa = sideInput("A (baseline)", "a", a);
-  const sb = sideInput("B (candidate)", "b", b || (a.startsWith("campaign:") ? "campaign:" : "run:"));
+  // The pickers' lists: the newest campaigns (a page of them; older ones by typing the id).
+  const campaigns = await api("/api/campaigns?per_page=100", { signal: ctx.signal }).then((l) => l.items).catch(() => []);
+  const sa = sideInput("A (baseline)", "a", a, campaigns, ctx.signal);
+  const sb = sideInput("B (candidate)", "b", b || (a.startsWith("campaign:") ? "campaign:" : "run:"), campaigns, ctx.signal);
   const showSame = h("input", { type: "checkbox", id: "show-same" });
   const form = h(
     "form",
@@ -101,7 +172,7 @@ export async function compareView(root, _params, ctx) {
   );
   root.append(
     h("h1", {}, "Compare"),
-    h("p", { class: "lead" }, "Metric by metric, B against A: two runs directly, or two campaigns run by run (matched by label). Lower is better for errors, tilt, saturation, jitter and link losses."),
+    h("p", { class: "lead" }, "Metric by metric, B against A: two runs directly, or two campaigns run by run (matched by label) and scenario by scenario (a sweep as distributions). A change within the metric's tolerance is the same; lower is better for errors, tilt, saturation, jitter and link losses. The same rule as `wiprig gate`."),
     section("What to compare", form),
   );
   if (!a || !b || a.endsWith(":") || b.endsWith(":")) return;
@@ -111,6 +182,7 @@ export async function compareView(root, _params, ctx) {
     describeSide(b, ctx.signal),
   ]);
   const excluded = Array.isArray(data.excluded) ? data.excluded : [];
+  const warnings = Array.isArray(data.warnings) ? data.warnings : [];
   const sides = h(
     "table",
     { class: "data compact sides" },
@@ -152,7 +224,7 @@ export async function compareView(root, _params, ctx) {
               h(
                 "table",
                 { class: "data compact compare" },
-                h("thead", {}, h("tr", {}, ["Metric", "Unit", "A", "B", "Δ (B − A)", "Change", ""].map((c) => h("th", { scope: "col" }, c)))),
+                h("thead", {}, h("tr", {}, ["Metric", "Unit", "A", "B", "Δ (B − A)", "Change", "Verdict"].map((c) => h("th", { scope: "col" }, c)))),
                 h(
                   "tbody",
                   {},
@@ -168,7 +240,7 @@ export async function compareView(root, _params, ctx) {
                         h("td", { class: "num" }, num(m.b, 5)),
                         h("td", { class: "num" }, `${m.delta > 0 ? "+" : ""}${num(m.delta, 4)}`),
                         h("td", { class: "num" }, rel === null ? "—" : `${rel > 0 ? "+" : ""}${num(rel, 3)} %`),
-                        h("td", {}, m.change === "same" ? h("span", { class: "muted" }, "same") : badge(m.change === "regression" ? "regression ▼" : m.change === "improvement" ? "improvement ▲" : "changed", m.change)),
+                        h("td", {}, changeCell(m)),
                       );
                     })
                     : h("tr", {}, h("td", { colspan: 7, class: "empty" }, "Every metric is the same.")),
@@ -182,9 +254,10 @@ export async function compareView(root, _params, ctx) {
   showSame.addEventListener("change", renderPairs);
   renderPairs();
   root.append(
-    section("Side by side", sides, excludedNote(excluded), summary,
+    section("Side by side", sides, excludedNote(excluded), warningsNote(warnings), summary,
       h("p", {}, h("label", { for: "show-same", class: "check" }, showSame, " show unchanged metrics")),
-      pairsBox),
+      pairsBox,
+      distributions(Array.isArray(data.groups) ? data.groups : [], data.confidence || 0.95)),
   );
 
   // Two runs: their pitch and torque estimate overlaid.
@@ -195,24 +268,25 @@ export async function compareView(root, _params, ctx) {
     const [ra, rb] = await Promise.all([a, b].map((s) => api(`/api/runs/${s.split(":")[1]}/series?max_points=2000&channels=${chans}`, { signal: ctx.signal })));
     if (!ctx.alive) return;
     const limits = await runLimits(da.run);
-    const mk = (name, title, yLabel, ch, extra) => {
+    // Legends in words and units ("A: pitch θ [rad]"), not channel names.
+    const mk = (name, title, yLabel, ch, quantity, extra) => {
       const p = timePlot(box, {
         name, title, yLabel, syncKey: "compare", height: 220,
         series: [
-          { channel: `A_${ch}`, label: `A ${ch} [${yLabel.match(/\[(.*)\]/)[1]}]`, stroke: COLORS.blue },
-          { channel: `B_${ch}`, label: `B ${ch} [${yLabel.match(/\[(.*)\]/)[1]}]`, stroke: COLORS.orange },
+          { channel: `A_${ch}`, label: `A: ${quantity}`, stroke: COLORS.blue },
+          { channel: `B_${ch}`, label: `B: ${quantity}`, stroke: COLORS.orange },
         ],
         limits: extra,
       });
       p.setSeries({ [`A_${ch}`]: ra.channels[ch], [`B_${ch}`]: rb.channels[ch] });
       ctx.onCleanup(() => p.destroy());
     };
-    mk("compare-theta", "Pitch θ: A vs B", "pitch [rad]", "theta", [
+    mk("compare-theta", "Pitch θ: A vs B", "pitch [rad]", "theta", "pitch θ [rad]", [
       { label: `+${num(limits.tiltDeg, 3)}° bound [rad]`, value: limits.tiltRad },
       { label: `−${num(limits.tiltDeg, 3)}° bound [rad]`, value: -limits.tiltRad },
     ]);
-    mk("compare-phi", "Wheel angle φ: A vs B", "wheel angle [rad]", "phi");
-    mk("compare-td", "Estimated disturbance torque T̂_d: A vs B", "torque [N·m]", "td_hat");
+    mk("compare-phi", "Wheel angle φ: A vs B", "wheel angle [rad]", "phi", "wheel angle φ [rad]");
+    mk("compare-td", "Estimated disturbance torque T̂_d: A vs B", "torque [N·m]", "td_hat", "torque estimate T̂_d [N·m]");
   }
 }
 

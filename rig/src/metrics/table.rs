@@ -108,6 +108,13 @@ pub struct MetricDef {
     /// `(ratio)`, `(fraction)`.
     pub unit: &'static str,
     pub better: Better,
+    /// The practical tolerance of a comparison, absolute, in [`unit`](Self::unit): a change no
+    /// larger than this is `same`, however certain (a 0.006 % change of the tilt is not an
+    /// improvement anyone can use). `wiprig gate` and `GET /api/compare` judge every change
+    /// against it (a campaign's `gate` section may override it). `None`: no sensible figure (a
+    /// configured value, a count of what was recorded); such a metric is reported, never gated.
+    /// On a metric whose `better` is `None` it only tells `same` from `changed`.
+    pub gate_tolerance: Option<f64>,
     /// One of the few figures a run summary shows.
     pub headline: Option<Headline>,
     pub description: &'static str,
@@ -222,6 +229,9 @@ fn worst_step(m: &RunMetrics, f: impl Fn(&StepStats) -> Option<f64>) -> Option<f
 }
 
 use Better::{Higher, Lower};
+
+/// Degrees to radians, for a tolerance stated in degrees on a metric in radians.
+const DEG: f64 = std::f64::consts::PI / 180.0;
 use Needs::{FiniteSamples as FINITE, Nothing as ALWAYS, Samples as ANY};
 
 /// Every scalar metric: run metrics, then timing metrics.
@@ -230,6 +240,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "max_tilt_rad",
         unit: "rad",
         better: Lower,
+        gate_tolerance: Some(0.5 * DEG),
         headline: None,
         description: "Largest |pitch| over the run's finite samples.",
         get: run(FINITE, |m| Some(m.max_tilt_rad)),
@@ -238,6 +249,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "max_tilt_deg",
         unit: "°",
         better: Lower,
+        gate_tolerance: Some(0.5),
         headline: Some(Headline {
             order: 0,
             title: "Max tilt",
@@ -251,6 +263,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "tilt_limit_deg",
         unit: "°",
         better: Better::None,
+        gate_tolerance: None,
         headline: None,
         description: "The tilt bound the controller must respect (configured).",
         get: run(ALWAYS, |m| Some(m.tilt_limit_deg)),
@@ -259,6 +272,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "tilt_bound_held",
         unit: "(0/1)",
         better: Higher,
+        gate_tolerance: Some(0.5),
         headline: None,
         description: "1 when |pitch| stayed strictly below the limit, the robot did not fall and no sample was non-finite.",
         get: run(FINITE, |m| bit(m.tilt_bound_held)),
@@ -267,6 +281,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "fell",
         unit: "(0/1)",
         better: Lower,
+        gate_tolerance: Some(0.5),
         headline: None,
         description: "1 when the robot fell.",
         get: run(ANY, |m| bit(m.fell)),
@@ -275,6 +290,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "fd_error_mean_n",
         unit: "N",
         better: Lower,
+        gate_tolerance: Some(0.1),
         headline: None,
         description: "Mean of the force estimate's error (estimated minus true disturbance force).",
         get: run(FINITE, |m| Some(m.fd_error_mean_n)),
@@ -283,6 +299,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "fd_error_std_n",
         unit: "N",
         better: Lower,
+        gate_tolerance: Some(0.1),
         headline: None,
         description: "Standard deviation (population) of the force estimate's error.",
         get: run(FINITE, |m| Some(m.fd_error_std_n)),
@@ -291,6 +308,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "fd_error_rms_n",
         unit: "N",
         better: Lower,
+        gate_tolerance: Some(0.1),
         headline: Some(Headline {
             order: 2,
             title: "F̂d error RMS",
@@ -304,6 +322,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "fd_error_max_abs_n",
         unit: "N",
         better: Lower,
+        gate_tolerance: Some(0.5),
         headline: None,
         description: "Largest |error| of the force estimate.",
         get: run(FINITE, |m| Some(m.fd_error_max_abs_n)),
@@ -312,6 +331,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "td_error_rms_nm",
         unit: "N·m",
         better: Lower,
+        gate_tolerance: Some(0.05),
         headline: None,
         description: "RMS of the torque estimate's error (torques at the push height).",
         get: run(FINITE, |m| Some(m.td_error_rms_nm)),
@@ -320,14 +340,16 @@ pub const METRICS: &[MetricDef] = &[
         name: "fd_estimate_lag_s",
         unit: "s",
         better: Lower,
+        gate_tolerance: Some(0.02),
         headline: None,
-        description: "Time from the first change of the true force until the estimate covers the lag fraction of it; not measured when the force never changed or the estimate never caught up.",
+        description: "How far the estimate lags the true force at its first change: from the true force reaching the lag fraction (0.9) of that change's peak to the estimate reaching the same level and staying there for 5 samples (for a step, the estimate's t90). Not measured when the force never changed or the estimate never caught up.",
         get: run(FINITE, |m| m.fd_estimate_lag_s),
     },
     MetricDef {
         name: "fd_change_onset_s",
         unit: "s",
         better: Better::None,
+        gate_tolerance: None,
         headline: None,
         description: "Time of the first change of the true force (beyond the change threshold); not measured when it never changed.",
         get: run(FINITE, |m| m.fd_change_onset_s),
@@ -336,6 +358,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "step_td_error_max_abs_nm",
         unit: "N·m",
         better: Lower,
+        gate_tolerance: Some(0.1),
         headline: None,
         description: "Worst staircase step's |mean torque estimate - true torque| after its settle time.",
         get: run(FINITE, |m| {
@@ -348,6 +371,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "step_td_error_max_rel",
         unit: "(ratio)",
         better: Lower,
+        gate_tolerance: Some(0.02),
         headline: None,
         description: "Worst staircase step's torque estimate error relative to |true torque| (steps with no true torque skipped).",
         get: run(FINITE, |m| {
@@ -361,6 +385,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "step_td_std_max_nm",
         unit: "N·m",
         better: Lower,
+        gate_tolerance: Some(0.05),
         headline: None,
         description: "Worst staircase step's standard deviation of the torque estimate after its settle time.",
         get: run(FINITE, |m| worst_step(m, |s| s.std_td_hat_nm)),
@@ -369,6 +394,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "final_phi_rad",
         unit: "rad",
         better: Better::None,
+        gate_tolerance: Some(0.5),
         headline: Some(Headline {
             order: 1,
             title: "Final φ",
@@ -382,6 +408,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "max_abs_phi_rad",
         unit: "rad",
         better: Better::None,
+        gate_tolerance: Some(0.5),
         headline: None,
         description: "Largest |wheel angle|.",
         get: run(FINITE, |m| Some(m.max_abs_phi_rad)),
@@ -390,6 +417,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "max_abs_voltage_v",
         unit: "V",
         better: Lower,
+        gate_tolerance: Some(0.5),
         headline: None,
         description: "Largest |motor voltage| commanded.",
         get: run(FINITE, |m| Some(m.max_abs_voltage_v)),
@@ -398,6 +426,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "saturation_fraction",
         unit: "(fraction)",
         better: Lower,
+        gate_tolerance: Some(0.01),
         headline: None,
         description: "Share of the samples with the voltage at its limit.",
         get: run(ANY, |m| Some(m.saturation_fraction)),
@@ -406,6 +435,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "samples",
         unit: "(count)",
         better: Better::None,
+        gate_tolerance: None,
         headline: None,
         description: "Control samples recorded (in the window).",
         get: run(ALWAYS, |m| Some(m.samples as f64)),
@@ -414,6 +444,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "nonfinite_samples",
         unit: "(count)",
         better: Better::None,
+        gate_tolerance: None,
         headline: None,
         description: "Samples with a NaN or infinite value: excluded from the statistics, and they void the tilt bound.",
         get: run(ALWAYS, |m| Some(m.nonfinite_samples as f64)),
@@ -422,6 +453,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "duration_s",
         unit: "s",
         better: Better::None,
+        gate_tolerance: None,
         headline: None,
         description: "Time the finite samples cover (first to last, plus one period).",
         get: run(ALWAYS, |m| Some(m.duration_s)),
@@ -430,6 +462,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "robustness",
         unit: "(margin)",
         better: Higher,
+        gate_tolerance: Some(0.05),
         headline: None,
         description: "The smallest criterion margin: how far the run was from failing its criteria, each margin scaled by its limit, positive exactly when the run passed (negative when it did not complete). Not a criterion itself.",
         get: run(ALWAYS, |m| m.robustness),
@@ -438,6 +471,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "period_jitter_p50_us",
         unit: "µs",
         better: Lower,
+        gate_tolerance: Some(20.0),
         headline: None,
         description: "Median |period - nominal period| of the control loop; real-time runs only.",
         get: Getter::Timing(|t| t.period_jitter_p50_us),
@@ -446,6 +480,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "period_jitter_p99_us",
         unit: "µs",
         better: Lower,
+        gate_tolerance: Some(100.0),
         headline: None,
         description: "99th percentile of |period - nominal period|; real-time runs only.",
         get: Getter::Timing(|t| t.period_jitter_p99_us),
@@ -454,6 +489,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "period_jitter_max_us",
         unit: "µs",
         better: Lower,
+        gate_tolerance: Some(500.0),
         headline: None,
         description: "Largest |period - nominal period|; real-time runs only.",
         get: Getter::Timing(|t| t.period_jitter_max_us),
@@ -462,6 +498,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "overruns",
         unit: "(count)",
         better: Lower,
+        gate_tolerance: Some(5.0),
         headline: None,
         description: "Periods that missed their deadline; real-time runs only.",
         get: Getter::Timing(|t| t.overruns.map(|n| n as f64)),
@@ -470,6 +507,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "rtt_p50_us",
         unit: "µs",
         better: Lower,
+        gate_tolerance: Some(50.0),
         headline: None,
         description: "Median round trip from sending a sensor frame to receiving its reply.",
         get: Getter::Timing(|t| t.rtt_p50_us),
@@ -478,6 +516,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "rtt_p99_us",
         unit: "µs",
         better: Lower,
+        gate_tolerance: Some(200.0),
         headline: None,
         description: "99th percentile of the round trip.",
         get: Getter::Timing(|t| t.rtt_p99_us),
@@ -486,6 +525,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "frames_lost",
         unit: "(count)",
         better: Lower,
+        gate_tolerance: Some(2.0),
         headline: None,
         description: "Sensor frames that got no reply in time (the previous command stayed applied).",
         get: Getter::Timing(|t| Some(t.frames_lost as f64)),
@@ -494,6 +534,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "crc_errors",
         unit: "(count)",
         better: Lower,
+        gate_tolerance: Some(0.5),
         headline: None,
         description: "Frames received with a bad CRC.",
         get: Getter::Timing(|t| Some(t.crc_errors as f64)),
@@ -502,6 +543,7 @@ pub const METRICS: &[MetricDef] = &[
         name: "late_replies",
         unit: "(count)",
         better: Lower,
+        gate_tolerance: Some(2.0),
         headline: None,
         description: "Replies to an older frame than the one last sent (late or duplicate).",
         get: Getter::Timing(|t| Some(t.late_replies as f64)),

@@ -123,6 +123,8 @@ fn single(spec: &CampaignSpec, index: Option<usize>) -> CampaignSpec {
         requires: spec.requires.clone(),
         // A run is one point: the search that chose it is its campaign's.
         search: None,
+        // The gate compares campaigns, not one run.
+        gate: Default::default(),
     }
 }
 

@@ -20,6 +20,10 @@ pub(super) struct MetricInfo {
     unit: &'static str,
     /// Which way a change is an improvement in comparisons: `lower`, `higher` or `none`.
     better: &'static str,
+    /// The practical tolerance of a comparison, absolute, in `unit`: a change no larger is
+    /// `same` in `GET /api/compare` and never fails `wiprig gate` (a campaign's `gate` section
+    /// may override it); `null` for a metric that is reported but never gated.
+    gate_tolerance: Option<f64>,
     /// One of the columns of a run summary (a campaign's run rows, `wiprig run`'s table).
     headline: bool,
     /// A headline column's position, left to right from 0; absent for the others.
@@ -38,6 +42,7 @@ impl From<&MetricDef> for MetricInfo {
             group: d.group().as_str(),
             unit: d.unit,
             better: d.better.as_str(),
+            gate_tolerance: d.gate_tolerance,
             headline: d.headline.is_some(),
             headline_order: d.headline.map(|h| h.order),
             title: d.headline.map(|h| h.title),
@@ -47,7 +52,7 @@ impl From<&MetricDef> for MetricInfo {
 }
 
 #[utoipa::path(get, path = "/api/metrics", tag = "metrics", operation_id = "list_metrics",
-    responses((status = 200, description = "Every metric criteria may name and a run stores, run metrics then timing metrics, with unit, better direction and headline column", body = [MetricInfo])))]
+    responses((status = 200, description = "Every metric criteria may name and a run stores, run metrics then timing metrics, with unit, better direction, gate tolerance and headline column", body = [MetricInfo])))]
 pub(super) async fn list() -> Json<Vec<MetricInfo>> {
     Json(METRICS.iter().map(MetricInfo::from).collect())
 }

@@ -222,3 +222,32 @@ fn headline_metrics_are_fields_of_the_run_record() {
         assert!(record[d.name].is_number(), "{}", d.name);
     }
 }
+
+/// A tolerance is a positive, finite figure; a metric with a better direction has one (else the
+/// gate could never judge it), and a configured figure or a count of what was recorded has none.
+#[test]
+fn gate_tolerances_are_positive_and_every_directed_metric_has_one() {
+    for d in METRICS {
+        if let Some(t) = d.gate_tolerance {
+            assert!(t.is_finite() && t > 0.0, "{}: {t}", d.name);
+        }
+        if d.better != Better::None {
+            assert!(
+                d.gate_tolerance.is_some(),
+                "{} has a direction but no tolerance",
+                d.name
+            );
+        }
+    }
+    for name in [
+        "tilt_limit_deg",
+        "samples",
+        "duration_s",
+        "nonfinite_samples",
+    ] {
+        assert_eq!(find(name).unwrap().gate_tolerance, None, "{name}");
+    }
+    // The same half degree, whichever unit the tilt is read in.
+    let (rad, deg) = (find("max_tilt_rad").unwrap(), find("max_tilt_deg").unwrap());
+    assert!((rad.gate_tolerance.unwrap().to_degrees() - deg.gate_tolerance.unwrap()).abs() < 1e-12);
+}
