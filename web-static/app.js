@@ -13,7 +13,7 @@
 // then in `window.wiprig.ready`); `ctx` (a ViewContext) holds its cleanups, polling and abort
 // signal, and goes away with the view.
 
-import { h, token, loadMetrics } from "./util.js";
+import { api, h, token, loadMetrics } from "./util.js";
 import { hook } from "./views/common.js";
 import { campaignsView } from "./views/campaigns.js";
 import { campaignView } from "./views/campaign.js";
@@ -150,7 +150,26 @@ function tokenForm() {
     state,
   );
 }
-window.addEventListener("DOMContentLoaded", () => document.querySelector("header.top")?.append(tokenForm()));
+/**
+ * The token form goes in the header only when the server wants a token for writes (`/api/health`
+ * says `auth.token_required`), or when it cannot tell (the health call failed, an older server):
+ * hidden until then. Its `data-auth` says which: `required`, `none` or `unknown`.
+ */
+async function mountTokenForm() {
+  const form = tokenForm();
+  form.hidden = true;
+  document.querySelector("header.top")?.append(form);
+  let required = null;
+  try {
+    const health = await api("/api/health");
+    if (health && health.auth && typeof health.auth.token_required === "boolean") required = health.auth.token_required;
+  } catch (e) {
+    console.warn("health:", e.message);
+  }
+  form.dataset.auth = required === null ? "unknown" : required ? "required" : "none";
+  form.hidden = required === false;
+}
+window.addEventListener("DOMContentLoaded", mountTokenForm);
 
 // The skip link focuses the view without touching the hash (the hash is the route).
 document.addEventListener("click", (ev) => {

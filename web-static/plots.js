@@ -107,10 +107,49 @@ function drawIntervals(u, intervals, el) {
 }
 
 /**
+ * Strokes series `indices` of a plot again, over every other series: a true trace stays visible
+ * under a noisy estimate drawn after it (uPlot draws the series in order, and the order is the
+ * legend's). Null points are spanned, as the series themselves do.
+ */
+function drawOnTop(u, specs) {
+  const pr = uPlot.pxRatio || window.devicePixelRatio || 1;
+  const { left, top, width, height } = u.bbox;
+  const ctx = u.ctx;
+  const xs = u.data[0];
+  for (const { index, stroke, width: w } of specs) {
+    const ys = u.data[index];
+    if (!u.series[index].show || !ys || !xs.length) continue;
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(left, top, width, height);
+    ctx.clip();
+    ctx.strokeStyle = stroke;
+    ctx.lineWidth = w * pr;
+    ctx.lineJoin = "round";
+    ctx.beginPath();
+    let pen = false;
+    for (let k = 0; k < xs.length; k++) {
+      const y = ys[k];
+      if (y === null || y === undefined) continue;
+      const px = u.valToPos(xs[k], "x", true);
+      const py = u.valToPos(y, "y", true);
+      if (pen) ctx.lineTo(px, py);
+      else {
+        ctx.moveTo(px, py);
+        pen = true;
+      }
+    }
+    ctx.stroke();
+    ctx.restore();
+  }
+}
+
+/**
  * A time plot of some channels, a series per channel, plus horizontal limit lines and shaded
  * time intervals.
  *
- * opts: { name, title, yLabel, series: [{channel, label, stroke, dash}],
+ * opts: { name, title, yLabel, series: [{channel, label, stroke, width, dash, onTop}]
+ *         (`onTop`: stroked again over the later series, see drawOnTop),
  *         limits: [{label, value, stroke, shade: "above"|"below"}], height, onZoom(from, to),
  *         syncKey, intervals: [{from, to}] (shaded, see drawIntervals) }
  * Returns { u, el, setSeries(channels), setRows(t, columns), setIntervals(list), destroy() }.
@@ -121,6 +160,9 @@ export function timePlot(container, opts) {
   const limits = opts.limits || [];
   let intervals = opts.intervals || [];
   el.dataset.intervals = String(intervals.length);
+  const onTop = opts.series
+    .map((s, i) => ({ index: i + 1, stroke: s.stroke, width: s.topWidth || s.width || 1.5, onTop: s.onTop }))
+    .filter((s) => s.onTop);
   const series = [
     { label: "t [s]", value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
     ...opts.series.map((s) => ({
@@ -158,6 +200,7 @@ export function timePlot(container, opts) {
       hooks: {
         // After the canvas is cleared, before the grid and the series: the shading sits under them.
         drawClear: [(u) => drawIntervals(u, intervals, el)],
+        draw: onTop.length ? [(u) => drawOnTop(u, onTop)] : [],
         setSelect: [
           (u) => {
             if (!opts.onZoom || u.select.width < 3) return;
@@ -225,6 +268,8 @@ export function timePlot(container, opts) {
  *
  * opts: { name, title, categories: [label], xLabel,
  *         groups: [{label, values, stroke, fill, scale: "y"|"y2"}], yLabel, y2Label }
+ * The groups on `y2` get a scale of their own: its range from their values alone, its axis on
+ * the right in their colour, so a 0.3 bar on it is not read against the left axis.
  */
 export function barPlot(container, opts) {
   const height = opts.height || 280;
@@ -241,6 +286,15 @@ export function barPlot(container, opts) {
   });
   const bars = uPlot.paths.bars({ size: [0.9, 80], align: 0 });
   const hasY2 = opts.groups.some((g) => g.scale === "y2");
+  // Each scale's range from its own groups' values (0 always in it: bars grow from 0).
+  const valuesOn = (scale) => opts.groups.filter((g) => (g.scale || "y") === scale).flatMap((g) => g.values).filter(Number.isFinite);
+  const rangeOf = (scale, headroom) => {
+    const v = valuesOn(scale);
+    const lo = Math.min(0, ...v);
+    const hi = Math.max(0, ...v);
+    return hi > lo ? [lo, hi + (hi - lo) * headroom] : [0, 1];
+  };
+  const y2Stroke = (opts.groups.find((g) => g.scale === "y2") || {}).stroke || "#222";
   const u = new uPlot(
     {
       title: opts.title,
@@ -248,8 +302,8 @@ export function barPlot(container, opts) {
       height,
       scales: {
         x: { time: false, range: [0.5, opts.categories.length + 0.5] },
-        y: { range: (u, min, max) => [Math.min(0, min), max * 1.1 || 1] },
-        y2: { range: (u, min, max) => [0, max * 1.2 || 1] },
+        y: { auto: false, range: rangeOf("y", 0.1) },
+        y2: { auto: false, range: rangeOf("y2", 0.2) },
       },
       series: [
         { label: opts.xLabel || "category", value: (u, v) => (v == null ? "—" : opts.categories[Math.round(v) - 1] ?? "") },
@@ -270,7 +324,7 @@ export function barPlot(container, opts) {
           grid: { show: false },
         }),
         axis(opts.yLabel, { size: 60 }),
-        ...(hasY2 ? [axis(opts.y2Label, { scale: "y2", side: 1, size: 60, grid: { show: false } })] : []),
+        ...(hasY2 ? [axis(opts.y2Label, { scale: "y2", side: 1, size: 60, stroke: y2Stroke, grid: { show: false } })] : []),
       ],
       cursor: { drag: { x: false, y: false } },
     },

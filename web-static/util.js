@@ -155,6 +155,13 @@ export function verdictBadge(passed, status, verdict, reason) {
     b.title = reason ? `Not judged: ${reason}` : "Not judged: the rig broke its timing budget";
     return b;
   }
+  // A run that did not complete has no verdict, whatever its criteria made of its data so far
+  // (the campaign counts it as errored, neither passed nor failed).
+  if (ERRORED_RUN.has(status)) {
+    const b = badge("no verdict", "none");
+    b.title = `The run did not complete (${status}): neither a pass nor a fail`;
+    return b;
+  }
   if (passed === true) return badge("pass", "pass");
   if (passed === false) return badge("fail", "fail");
   return badge(status || "no verdict", status === "running" ? "running" : "none");
@@ -163,11 +170,20 @@ export function verdictBadge(passed, status, verdict, reason) {
 /** The verdict badge of a run record or a campaign's run entry. */
 export const runVerdictBadge = (r) => verdictBadge(r.passed, r.status, r.verdict, r.invalid);
 
-/** A campaign's verdict counts as badges: passed, failed, and invalid when there are any. */
+/**
+ * A campaign's verdict counts as badges: passed, failed, and errored (runs that did not complete,
+ * so got no verdict) and invalid when there are any.
+ */
 export function verdictCounts(c) {
   const failed = c.runs_failed || 0;
   const invalid = c.runs_invalid || 0;
+  const errored = c.runs_errored || 0;
   const out = [badge(`${c.runs_passed} passed`, "pass"), " ", badge(`${failed} failed`, failed ? "fail" : "none")];
+  if (errored) {
+    const b = badge(`${errored} errored`, "error");
+    b.title = "Runs that did not complete (an error, a lost link, a shutdown): no verdict";
+    out.push(" ", b);
+  }
   if (invalid) {
     const b = badge(`${invalid} invalid`, "invalid");
     b.title = "Runs whose rig broke its timing budget: the controller was not judged in them";
@@ -176,8 +192,35 @@ export function verdictCounts(c) {
   return h("span", { class: "verdict-counts" }, out);
 }
 
+/**
+ * A campaign's status badge. A campaign that completed without one run getting a verdict (every
+ * run errored, or was invalid) is not a green "completed": it gets a warning look and says why.
+ */
+export function campaignStatusBadge(c) {
+  const note = noVerdictNote(c);
+  if (!note) return badge(c.status);
+  const b = badge(c.status, "completed-warn");
+  b.title = `Completed, but ${note}: no run got a verdict`;
+  return h("span", { class: "status-warn" }, b, " ", h("span", { class: "warn-text no-verdict-note" }, note));
+}
+
+/** Why a completed campaign has no verdict at all ("all runs errored"), or null. */
+export function noVerdictNote(c) {
+  const total = c.runs_total || 0;
+  if (c.status !== "completed" || !total || (c.runs_passed || 0) + (c.runs_failed || 0) > 0) return null;
+  const errored = c.runs_errored || 0;
+  const invalid = c.runs_invalid || 0;
+  const cancelled = c.runs_cancelled || 0;
+  if (errored === total) return total === 1 ? "its run errored" : "all runs errored";
+  if (invalid === total) return total === 1 ? "its run was invalid" : "all runs invalid";
+  if (cancelled === total) return "all runs cancelled";
+  return "no run got a verdict";
+}
+
 export const TERMINAL_CAMPAIGN = new Set(["completed", "cancelled", "failed"]);
 export const TERMINAL_RUN = new Set(["completed", "interrupted", "link_lost", "error", "cancelled"]);
+/** Run statuses of a run that started but did not complete: no verdict (counted as errored). */
+export const ERRORED_RUN = new Set(["error", "link_lost", "interrupted"]);
 
 /** The query part of the location hash (`#/compare?a=run:1` -> URLSearchParams). */
 export function hashQuery() {

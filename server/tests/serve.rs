@@ -80,6 +80,28 @@ fn a_token_guards_every_mutation_and_reads_stay_open() {
 }
 
 #[test]
+fn health_says_whether_writes_need_a_token_and_never_tells_it() {
+    let open = Server::start(&temp_db("health-open"));
+    let (status, v) = open.json("GET", "/api/health", None);
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(
+        v["auth"],
+        serde_json::json!({"token_required": false}),
+        "{v}"
+    );
+    let cfg = temp_config("health-token", "token = \"s3cret-token\"\n");
+    let guarded = Server::start_with(
+        &temp_db("health-token"),
+        &["--config", cfg.to_str().unwrap()],
+    );
+    let (status, text) = guarded.request_with("GET", "/api/health", None, &[]);
+    assert_eq!(status, 200, "{text}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["auth"]["token_required"], true, "{v}");
+    assert!(!text.contains("s3cret-token"), "the token is told: {text}");
+}
+
+#[test]
 fn the_server_refuses_to_start_open_to_the_network_without_a_token_or_with_a_bad_config() {
     let db = temp_db("open");
     let run = |args: &[&str]| {

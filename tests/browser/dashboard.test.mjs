@@ -6,7 +6,10 @@
 // fixture) and where each run ran, and that the page logs no errors. Runs held to a 1 ns stall budget
 // check what an invalid run (the rig broke its timing budget) looks like: its badge, banner,
 // stalls shaded on the plots (fixture stalls served over the real record) and listed on the
-// timing page, the host check, and compare leaving it out. Screenshots go to target/browser/.
+// timing page, the host check, and compare leaving it out. Some views' tests live in their own
+// modules, registered below in this file's order: rigs.mjs, compare.mjs, budget.mjs,
+// rough-edges.mjs (errored runs and campaigns, expectations in words, axes, legends, the token
+// box) and search.mjs (a worst-case search's page). Screenshots go to target/browser/.
 //
 //   WIPRIG_BIN       the server binary (default target/debug/wiprig)
 //   CHROMIUM         the browser (default /usr/bin/chromium)
@@ -19,8 +22,11 @@ import { tmpdir } from "node:os";
 import path from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
-import { budgetTests, withFixture } from "./budget.mjs";
+import { budgetTests } from "./budget.mjs";
+import { roughEdgeTests } from "./rough-edges.mjs";
 import { searchTests } from "./search.mjs";
+import { rigsTests } from "./rigs.mjs";
+import { compareTests } from "./compare.mjs";
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, "../..");
@@ -330,123 +336,8 @@ test("campaign list: status, progress, pass/fail counts, firmware, date", async 
 });
 
 /** The rows of the rigs table: the rig's name and every cell's text. */
-function rigRows() {
-  return page.$$eval("#rigs tbody tr", (trs) =>
-    trs.map((tr) => ({ rig: tr.dataset.rig, state: tr.dataset.state, cells: [...tr.children].map((c) => c.textContent.replace(/\s+/g, " ").trim()) })));
-}
-
-test("rigs page: the nav link, the server's own workers, the empty state with no agent registered", async () => {
-  const rigs = await apiJson("/api/rigs");
-  assert.equal(rigs.status, 200, "GET /api/rigs");
-  assert.deepEqual(rigs.body.rigs, [], "no agent registered with the test's server");
-  assert.equal(rigs.body.local.rig, "local");
-  const workers = rigs.body.local.workers;
-  assert.ok(Number.isInteger(workers) && workers > 0, `local workers: ${workers}`);
-
-  await open("#/");
-  assert.deepEqual(await page.$$eval('nav a[href="#/rigs"]', (as) => as.map((a) => a.textContent.trim())), ["Rigs"], "the nav link");
-  await page.click('nav a[href="#/rigs"]');
-  await page.waitForFunction(() => window.wiprig.ready === "/rigs", null, { timeout: 30000 });
-  assert.equal(await page.getAttribute('nav a[href="#/rigs"]', "aria-current"), "page");
-  assert.equal((await page.textContent("h1")).trim(), "Rigs");
-  const empty = (await page.textContent("#rigs-empty")).replace(/\s+/g, " ").trim();
-  assert.equal(empty, "No rig agent has registered. Start one with wiprig agent --server URL --token TOKEN --name NAME.");
-  assert.equal(await page.textContent("#rigs-empty code"), "wiprig agent --server URL --token TOKEN --name NAME");
-  const rows = await rigRows();
-  assert.equal(rows.length, 1, "the local row alone");
-  assert.equal(rows[0].rig, "local");
-  assert.match(rows[0].cells[0], /^local\b/);
-  assert.equal(rows[0].cells[1], `${workers} worker${workers === 1 ? "" : "s"}`);
-  assert.doesNotMatch(await page.textContent("#view"), /\b(null|undefined|NaN)\b/);
-  // A poll later it is still there (the view refreshes every 2 s).
-  await page.waitForTimeout(2500);
-  assert.equal((await rigRows()).length, 1);
-  await shot("rigs-empty");
-  assertNoPageErrors("rigs");
-});
-
-test("rigs page with agents (fixture): idle, running a run (a link), offline since; heartbeat, host verdict; a run's rig and attempt; runs waiting for a rig", async () => {
-  const now = Date.now();
-  const iso = (ms) => new Date(ms).toISOString();
-  const agents = [
-    {
-      name: "bench-a", tags: ["f2808", "lab-2"], devices: ["f2808"], links: ["in-process", "wire", "pty", "serial"],
-      firmwares: ["rust", "c"], host: { verdict: { max_rate_hz: 1000, reason: "held 1000 Hz: no stall over 0.2 ms" } },
-      version: "0.1.0", registered_at: iso(now - 60000), last_seen: iso(now - 3000), silent_ms: 3000,
-      run: ids.runOn, state: "running", offline_since: null,
-    },
-    {
-      name: "bench-b", tags: [], devices: [], links: ["in-process"], firmwares: ["rust"], host: null,
-      version: "0.1.0", registered_at: iso(now - 60000), last_seen: iso(now - 1200), silent_ms: 1200,
-      run: null, state: "idle", offline_since: null,
-    },
-    {
-      name: "bench-c", tags: ["gpu"], devices: [], links: ["in-process"], firmwares: ["rust"], host: { verdict: "ok" },
-      version: "0.1.0", registered_at: iso(now - 900000), last_seen: iso(now - 600000), silent_ms: 600000,
-      run: null, state: "offline", offline_since: iso(now - 590000),
-    },
-  ];
-  await page.goto("about:blank");
-  await withFixture(page, "/api/rigs", (json) => { json.rigs = agents; }, async () => {
-    await open("#/rigs");
-    assert.equal((await page.textContent("#rigs-empty")).trim(), "", "no empty state with agents");
-    const rows = await rigRows();
-    assert.deepEqual(rows.map((r) => r.rig), ["local", "bench-a", "bench-b", "bench-c"]);
-    const [, a, b, c] = rows;
-    assert.match(a.cells[0], /^bench-a v0\.1\.0$/);
-    assert.equal(a.cells[1], `running run ${ids.runOn}`);
-    assert.deepEqual(a.cells.slice(2, 5), ["f2808, lab-2", "f2808", "rust, c"]);
-    assert.equal(a.cells[5], "3 s ago");
-    assert.equal(a.cells[6], "held 1000 Hz: no stall over 0.2 ms");
-    assert.equal(await page.getAttribute('#rigs tr[data-rig="bench-a"] td.heartbeat time', "title"), agents[0].last_seen);
-    assert.equal(b.cells[1], "idle");
-    assert.deepEqual(b.cells.slice(2, 7), ["—", "—", "rust", "1 s ago", "—"]);
-    assert.match(c.cells[1], /^offline since \S/);
-    assert.equal(await page.getAttribute('#rigs tr[data-rig="bench-c"] td.state-cell time', "datetime"), agents[2].offline_since);
-    assert.equal(c.cells[5], "10 min ago");
-    assert.equal(c.cells[6], "—", "a verdict without a reason");
-    assert.doesNotMatch(await page.textContent("#view"), /\b(null|undefined|NaN)\b/);
-    await shot("rigs-agents");
-    // The running rig's run is a link to its page.
-    await page.click(`#rigs tr[data-rig="bench-a"] a[href="#/run/${ids.runOn}"]`);
-    await page.waitForFunction((h) => window.wiprig.ready === h, `/run/${ids.runOn}`, { timeout: 30000 });
-  });
-
-  // A run handed to an agent twice, and one from an older server (no `rig`).
-  await page.goto("about:blank");
-  await withFixture(page, `/api/runs/${ids.runOn}`, (json) => { json.run.rig = "bench-a"; json.run.attempts = 2; json.run.requires = ["f2808"]; }, async () => {
-    await open(`#/run/${ids.runOn}`);
-    assert.equal((await page.textContent("#run-rig")).trim(), "bench-a, attempt 2");
-  });
-  await page.goto("about:blank");
-  await withFixture(page, `/api/runs/${ids.runOff}`, (json) => { delete json.run.rig; delete json.run.attempts; delete json.run.requires; }, async () => {
-    await open(`#/run/${ids.runOff}`);
-    assert.equal((await page.textContent("#run-rig")).trim(), "—");
-  });
-
-  // The campaign page: its runs' rigs, and the runs no rig online can take, with why.
-  const reasons = ["run 3 needs a rig with tags [gpu]: no rig online has them", "run 4 needs serial device f2808: no rig online owns it"];
-  await page.goto("about:blank");
-  await withFixture(page, `/api/campaigns/${ids.paperB}`, (json) => {
-    json.waiting = reasons;
-    json.runs[0].rig = "bench-a";
-    json.runs[0].attempts = 2;
-    delete json.runs[1].rig;
-    delete json.runs[1].attempts;
-  }, async () => {
-    await open(`#/campaign/${ids.paperB}`);
-    assert.equal(await page.getAttribute("#waiting", "role"), "status");
-    assert.ok(await page.isVisible("#waiting"), "the waiting notice shows");
-    assert.deepEqual(await page.$$eval("#waiting li", (lis) => lis.map((li) => li.textContent)), reasons);
-    assert.match(await page.textContent("#waiting"), /^Waiting for a rig: 2 runs\./);
-    // Above the table.
-    assert.ok(await page.$eval("#waiting", (w) => !!(w.compareDocumentPosition(document.getElementById("runs")) & Node.DOCUMENT_POSITION_FOLLOWING)));
-    const cells = await page.$$eval("#runs tbody td.rig-cell", (tds) => tds.map((td) => td.textContent.trim()));
-    assert.deepEqual(cells, ["bench-a (attempt 2)", "—"]);
-    await shot("campaign-waiting");
-  });
-  assertNoPageErrors("rigs with agents");
-});
+// The rigs page (tests/browser/rigs.mjs).
+rigsTests({ page: () => page, ids, open, apiJson, shot, assertNoPageErrors });
 
 test("run view: verdicts with value vs limit, the paper's plots with data, CSV link", async () => {
   await open(`#/run/${ids.runOn}`);
@@ -537,46 +428,8 @@ test("paper-a run: per-step true / mean / std bars (Fig. 9) and their table", as
   assertNoPageErrors("paper-a run");
 });
 
-test("compare: two runs, deltas marked as regressions and improvements; two campaigns by label", async () => {
-  await open(`#/compare?a=run:${ids.runOff}&b=run:${ids.runOn}`);
-  const summary = await page.textContent("#compare-summary");
-  const api = (await apiJson(`/api/compare?a=run:${ids.runOff}&b=run:${ids.runOn}`)).body;
-  assert.match(summary, new RegExp(`${api.regressions} regression`));
-  assert.match(summary, new RegExp(`${api.improvements} improvement`));
-  const regress = await page.$$eval('tr[data-change="regression"]', (r) => r.length);
-  const improve = await page.$$eval('tr[data-change="improvement"]', (r) => r.length);
-  assert.equal(regress, api.regressions);
-  assert.equal(improve, api.improvements);
-  assert.ok(improve > 0);
-  // Highlighted: a regression row has a red background, an improvement row a green one.
-  const colors = await page.evaluate(() => [
-    getComputedStyle(document.querySelector('tr[data-change="improvement"] td')).backgroundColor,
-    document.querySelector('tr[data-change="regression"] td')
-      ? getComputedStyle(document.querySelector('tr[data-change="regression"] td')).backgroundColor : null,
-  ]);
-  assert.notEqual(colors[0], "rgba(0, 0, 0, 0)");
-  const pd = await plotData();
-  assert.ok(pd["compare-theta"].points[1] > 100 && pd["compare-theta"].points[2] > 100, "A and B overlaid");
-  await shot("compare-runs");
-
-  // A rerun of paper-b from the list, then campaign vs campaign: same seeds, identical metrics.
-  await open("#/");
-  await page.click(`#rerun-${ids.paperB}`);
-  await page.waitForFunction((old) => /^#\/campaign\/\d+$/.test(location.hash) && !location.hash.endsWith(`/${old}`), ids.paperB);
-  ids.rerun = Number((await page.evaluate(() => location.hash)).split("/").pop());
-  await waitCampaign(ids.rerun);
-  // From the form, with the keyboard.
-  await open(`#/compare?a=campaign:${ids.paperB}`);
-  await page.selectOption("#b-kind", "campaign");
-  await page.fill("#b-id", String(ids.rerun));
-  await page.focus("#b-id");
-  await page.keyboard.press("Enter");
-  await page.waitForFunction((h) => window.wiprig.ready === h, `/compare?a=campaign%3A${ids.paperB}&b=campaign%3A${ids.rerun}`);
-  assert.equal(await page.$$eval(".pair", (p) => p.length), 2, "runs matched by label");
-  assert.match(await page.textContent("#compare-summary"), /0 regressions.*0 improvements/);
-  await shot("compare-campaigns");
-  assertNoPageErrors("compare");
-});
+// Compare (tests/browser/compare.mjs).
+compareTests({ page: () => page, ids, open, apiJson, waitCampaign, plotData, shot, assertNoPageErrors });
 
 test("timing view: jitter histogram and overruns of the real-time run", async () => {
   await open(`#/timing/${ids.runRt}`);
@@ -609,6 +462,7 @@ test("timing view: jitter histogram and overruns of the real-time run", async ()
 
 // The rig's timing budget: invalid runs, stalls, the host check (tests/browser/budget.mjs).
 budgetTests({ page: () => page, ids, open, apiJson, shot, assertNoPageErrors });
+roughEdgeTests({ page: () => page, ids, open, apiJson, shot, assertNoPageErrors, bin });
 
 // A worst-case search's page (tests/browser/search.mjs).
 searchTests({ page: () => page, ids, open, apiJson, waitCampaign, shot, assertNoPageErrors });
@@ -638,7 +492,11 @@ test("cancel a running campaign from the list", async () => {
 });
 
 test("keyboard: links and buttons are reachable with Tab and show a focus outline", async () => {
+  // A fresh load, so Tab starts at the top of the page rather than where the last test left
+  // the focus (a hash change keeps it); enough presses to get past a long campaign list.
   await open("#/");
+  await page.reload();
+  await page.waitForFunction(() => window.wiprig && window.wiprig.ready === "/", null, { timeout: 30000 });
   const seen = [];
   for (let i = 0; i < 40; i++) {
     await page.keyboard.press("Tab");

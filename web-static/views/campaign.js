@@ -3,7 +3,7 @@
 // ran on; the runs waiting for a rig no one has, with why; a search's plots and cases (see
 // search.js); polled while the campaign is not over.
 
-import { api, h, num, date, elapsed, badge, runVerdictBadge, verdictCounts, withUnit, headlineMetrics, TERMINAL_CAMPAIGN } from "../util.js";
+import { api, h, num, date, elapsed, badge, runVerdictBadge, verdictCounts, campaignStatusBadge, noVerdictNote, withUnit, headlineMetrics, TERMINAL_CAMPAIGN, ERRORED_RUN } from "../util.js";
 import { section, metaList, messageBox, firmwareText, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
 import { searchPanel } from "./search.js";
 
@@ -80,7 +80,8 @@ export async function campaignView(root, [id], ctx) {
       actions.append(h("a", { class: "button-link", href: `#/compare?a=campaign:${c.id}` }, "Compare with another campaign…"));
       head.replaceChildren(
         h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Campaigns"), " › ", `campaign ${c.id}`),
-        h("h1", {}, `Campaign ${c.id}: ${c.name} `, badge(c.status)),
+        h("h1", {}, `Campaign ${c.id}: ${c.name} `, campaignStatusBadge(c)),
+        erroredBanner(c, runs),
         // (replaceChildren would write a null as the text "null")
         c.spec && c.spec.description ? h("p", { class: "lead" }, c.spec.description) : "",
         metaList([
@@ -129,6 +130,28 @@ export async function campaignView(root, [id], ctx) {
   }
   await refresh();
   ctx.every(1000, refresh);
+}
+
+/**
+ * The campaign's runs that did not complete, with the first one's error (the others often say
+ * the same); null when every run completed.
+ */
+function erroredBanner(c, runs) {
+  const bad = runs.filter((r) => ERRORED_RUN.has(r.status) && !r.invalid);
+  if (!bad.length) return null;
+  const first = bad[0];
+  const none = noVerdictNote(c);
+  return h(
+    "div",
+    { class: "banner banner-error", id: "campaign-errors", role: "alert" },
+    h("strong", {}, none ? `No verdict: ${none}. ` : `${bad.length} of ${runs.length} runs did not complete. `),
+    none ? `${bad.length} of ${runs.length} run${runs.length === 1 ? "" : "s"} did not complete, so the campaign passed or failed nothing.` : "They have no verdict and are counted apart.",
+    h("br"),
+    "The first error (",
+    h("a", { href: `#/run/${first.id}` }, `run ${first.id}, ${first.label}`),
+    `, ${first.status}): `,
+    h("span", { class: "run-error-text", id: "first-error" }, first.error || "no error recorded"),
+  );
 }
 
 /** Where a run ran (or runs): `local` or an agent's name, and its attempt when not the first. */

@@ -3,7 +3,7 @@
 // Each list row carries its own counts and firmware (`GET /api/campaigns`), so the list costs one
 // request per refresh.
 
-import { api, h, date, badge, TERMINAL_CAMPAIGN } from "../util.js";
+import { api, h, date, badge, campaignStatusBadge, TERMINAL_CAMPAIGN } from "../util.js";
 import { section, messageBox, failure, firmwareListText, cancelCampaign, rerunCampaign } from "./common.js";
 
 function progressCell(c) {
@@ -208,6 +208,14 @@ function cancelledRuns(c) {
   return c.runs_cancelled;
 }
 
+/** The runs of a campaign that did not complete (no verdict): counted apart from the fails. */
+function erroredBadge(n) {
+  const b = badge(`+${n} errored`, "error");
+  b.classList.add("errored-count");
+  b.title = `${n} run(s) did not complete (an error, a lost link, a shutdown): no verdict`;
+  return b;
+}
+
 /** The invalid runs of a campaign: a badge when there are any (not a fail, not an error). */
 function invalidCell(c) {
   const n = c.runs_invalid || 0;
@@ -235,11 +243,11 @@ function campaignRow(c, msg) {
     h("td", {}, h("a", { href: `#/campaign/${c.id}` }, String(c.id))),
     h("td", {}, h("a", { href: `#/campaign/${c.id}` }, c.name), c.preset ? h("span", { class: "muted" }, ` (${c.preset})`) : null,
       c.kind === "search" ? [" ", badge("search", "search")] : null),
-    h("td", {}, badge(c.status)),
+    h("td", { class: "status-cell" }, campaignStatusBadge(c)),
     progressCell(c),
     h("td", { class: "num pass-count" }, String(c.runs_passed)),
     h("td", { class: `num fail-count${failed ? " has-fail" : ""}` }, String(failed),
-      c.runs_errored ? h("span", { class: "muted" }, ` +${c.runs_errored} no verdict`) : null,
+      c.runs_errored ? [" ", erroredBadge(c.runs_errored)] : null,
       cancelled ? h("span", { class: "muted" }, ` +${cancelled} cancelled`) : null),
     invalidCell(c),
     h("td", {}, firmwareListText(c.firmware)),

@@ -2,7 +2,7 @@
 // verdict cards, the timing budget's words and banners, and the campaign actions (cancel, rerun)
 // of the list and the campaign page.
 
-import { api, h, num, withUnit, opSymbol, badge } from "../util.js";
+import { api, h, num, withUnit, unitOf, opSymbol, badge } from "../util.js";
 
 /** What the browser test reads: plots (plots.js), the loaded route, series fetches, live state. */
 export const hook = (window.wiprig ||= { plots: {}, ready: null, events: [] });
@@ -67,11 +67,55 @@ export async function rerunCampaign(id, msg) {
   }
 }
 
-/** One criterion's verdict: value, operator, limit, window, message. */
-export function criterionCard(v) {
+/** A criterion's operator and limit in words ("at most", "exactly"). */
+const OP_WORDS = { "<=": "at most", ">=": "at least", "<": "below", ">": "above", "==": "exactly", "!=": "not" };
+
+/**
+ * Whether a 0/1 criterion asks for the flag set: `== 1`, `>= 1`, `> 0`, `!= 0` (true), for it
+ * clear: `== 0`, `<= 0`, `< 1`, `!= 1` (false); null for another comparison.
+ */
+function wantsFlag(op, limit) {
+  if ((op === "==" && limit === 1) || (op === ">=" && limit === 1) || (op === ">" && limit === 0) || (op === "!=" && limit === 0)) return true;
+  if ((op === "==" && limit === 0) || (op === "<=" && limit === 0) || (op === "<" && limit === 1) || (op === "!=" && limit === 1)) return false;
+  return null;
+}
+
+/**
+ * What a criterion expected, in words: "expected: max tilt < 20°" or "expected: exceeds the 20°
+ * bound" for the tilt bound (a preset may expect it broken: the robot falling without HFMC),
+ * "expected: at most 0.35 rad" for a figure. `cx`: { tiltDeg } (the run's tilt bound).
+ */
+export function expectedText(v, cx = {}) {
+  const bound = typeof cx.tiltDeg === "number" ? `${num(cx.tiltDeg, 3)}°` : null;
+  const flag = wantsFlag(v.op, v.limit);
+  if (v.metric === "tilt_bound_held" && flag !== null) {
+    if (flag) return bound ? `expected: max tilt < ${bound} (the bound held)` : "expected: the tilt bound held";
+    return bound ? `expected: exceeds the ${bound} bound (the bound not held)` : "expected: exceeds the tilt bound";
+  }
+  if (v.metric === "fell" && flag !== null) return flag ? "expected: the robot falls" : "expected: the robot stays up";
+  if (unitOf(v.metric) === "(0/1)" && flag !== null) return `expected: ${flag ? "yes (1)" : "no (0)"}`;
+  return `expected: ${OP_WORDS[v.op] || opSymbol(v.op)} ${withUnit(v.metric, v.limit)}`;
+}
+
+/** What the value of a 0/1 criterion meant in this run ("max tilt 32.8°"), or "". */
+function valueContext(v, cx) {
+  const m = cx.metrics || {};
+  if (v.metric === "tilt_bound_held" && typeof m.max_tilt_deg === "number") {
+    return ` (${v.value === 1 ? "held" : "bound exceeded"}: max tilt ${num(m.max_tilt_deg, 3)}°)`;
+  }
+  return "";
+}
+
+/**
+ * One criterion's verdict: value, operator, limit, window, what it expected in words, margin,
+ * message. `context` (optional): { tiltDeg, metrics } of the run, for the words.
+ */
+export function criterionCard(v, context) {
+  const cx = context && typeof context === "object" ? context : {};
   const window = v.window && (v.window.from_s !== undefined || v.window.to_s !== undefined)
     ? ` over [${v.window.from_s ?? "start"} s, ${v.window.to_s ?? "end"})`
     : "";
+  const measured = v.value !== null && v.value !== undefined;
   return h(
     "li",
     { class: `criterion ${v.passed ? "criterion-pass" : "criterion-fail"}`, dataset: { metric: v.metric } },
@@ -80,7 +124,9 @@ export function criterionCard(v) {
     h(
       "span",
       { class: "criterion-figures" },
-      `value ${v.value === null || v.value === undefined ? "not measured" : withUnit(v.metric, v.value)} ${opSymbol(v.op)} limit ${withUnit(v.metric, v.limit)}${window}`,
+      `value ${measured ? withUnit(v.metric, v.value) : "not measured"}${measured ? valueContext(v, cx) : ""} ${opSymbol(v.op)} limit ${withUnit(v.metric, v.limit)}${window}`,
+      " — ",
+      h("span", { class: "criterion-expected" }, expectedText(v, cx)),
     ),
     typeof v.robustness === "number" && Number.isFinite(v.robustness)
       ? h("span", { class: "criterion-margin", title: "robustness: the distance from failing, scaled by the limit (positive: held)" }, `margin ${v.robustness >= 0 ? "+" : ""}${v.robustness.toPrecision(3)}`)

@@ -21,21 +21,34 @@ export async function runLimits(run) {
   return { tiltDeg, tiltRad: (tiltDeg * Math.PI) / 180, vmax };
 }
 
-/** The paper's plots of a run, as plot specs (channels, labels, units, limit lines). */
+/**
+ * The estimate's line: translucent and thinner than the true trace (thicker, opaque), which is
+ * also stroked again over it (`onTop`, a thin line in the thick one's middle), so that a noisy
+ * estimate does not hide the true trace where the two agree.
+ */
+const ESTIMATE = "rgba(217, 115, 13, 0.8)";
+
+/**
+ * The paper's plots of a run, as plot specs (channels, labels, units, limit lines). Each legend
+ * is in its plot's unit: the tilt bound in rad on the pitch plot (its degrees in words), the
+ * disturbance as the torque τ_d at the push height in N·m (the fd_* metrics give it as a force
+ * in N).
+ */
 export function runPlotSpecs(limits, prefix) {
   const deg = num(limits.tiltDeg, 3);
+  const rad = num(limits.tiltRad, 3);
   return [
     {
       name: `${prefix}theta`,
       title: "Pitch θ and its estimate θ̂, with the tilt bound",
       yLabel: "pitch [rad]",
       series: [
-        { channel: "theta", label: "θ true [rad]", stroke: COLORS.blue },
-        { channel: "theta_hat", label: "θ̂ estimated [rad]", stroke: COLORS.orange, dash: [4, 2] },
+        { channel: "theta", label: "θ true [rad]", stroke: COLORS.blue, width: 3, onTop: true, topWidth: 1.25 },
+        { channel: "theta_hat", label: "θ̂ estimated [rad]", stroke: ESTIMATE, width: 1.25, dash: [5, 3] },
       ],
       limits: [
-        { label: `+${deg}° bound [rad]`, value: limits.tiltRad },
-        { label: `−${deg}° bound [rad]`, value: -limits.tiltRad },
+        { label: `tilt bound +${rad} [rad] (+${deg}°)`, value: limits.tiltRad },
+        { label: `tilt bound −${rad} [rad] (−${deg}°)`, value: -limits.tiltRad },
       ],
     },
     {
@@ -49,11 +62,11 @@ export function runPlotSpecs(limits, prefix) {
     },
     {
       name: `${prefix}td`,
-      title: "Disturbance torque: true vs estimated (paper Fig. 8)",
-      yLabel: "torque [N·m]",
+      title: "Disturbance torque τ_d at the push height: true vs estimated (paper Fig. 8; the fd_* metrics give the push as a force in N)",
+      yLabel: "torque τ_d [N·m]",
       series: [
-        { channel: "td_true", label: "T_d true [N·m]", stroke: COLORS.blue },
-        { channel: "td_hat", label: "T̂_d estimated [N·m]", stroke: COLORS.orange },
+        { channel: "td_true", label: "τ_d true [N·m]", stroke: COLORS.blue, width: 3, onTop: true, topWidth: 1.5 },
+        { channel: "td_hat", label: "τ̂_d estimated [N·m]", stroke: ESTIMATE, width: 1 },
       ],
     },
     {

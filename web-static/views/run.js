@@ -4,7 +4,7 @@
 // budget gets a banner (invalid: not judged; or judged anyway) and its figures marked as not
 // counted. A run not over yet reloads the view when it ends.
 
-import { api, h, num, date, elapsed, unitOf, metricDefs, badge, runVerdictBadge, TERMINAL_RUN } from "../util.js";
+import { api, h, num, date, elapsed, unitOf, metricDefs, badge, runVerdictBadge, TERMINAL_RUN, ERRORED_RUN } from "../util.js";
 import { timePlot, barPlot, COLORS } from "../plots.js";
 import { hook, section, metaList, firmwareText, criterionCard, budgetBanner, isInvalid, lateText } from "./common.js";
 import { runLimits, runPlotSpecs, stallIntervals, PLOT_CHANNELS } from "./run-plots.js";
@@ -36,15 +36,23 @@ export async function runView(root, [id], ctx) {
   const terminal = TERMINAL_RUN.has(run.status);
   const spec = run.run_spec || {};
   const timing = spec.timing || {};
+  // A run that started but did not complete (an error, a lost link, a shutdown): no verdict.
+  const errored = terminal && ERRORED_RUN.has(run.status) && !isInvalid(run);
+  // Downloads and plots only for a run with samples (a lost link keeps its data up to the loss;
+  // a link that never opened has none).
+  const hasSamples = !terminal || (await sampleCount(run, id, ctx)) > 0;
   const links = h("div", { class: "row" });
-  links.append(h("a", { class: "button-link", href: `/api/runs/${id}/series.csv`, download: `run-${id}.csv`, id: "csv" }, "Download CSV (full rate)"));
+  if (hasSamples) links.append(h("a", { class: "button-link", href: `/api/runs/${id}/series.csv`, download: `run-${id}.csv`, id: "csv" }, "Download CSV (full rate)"));
+  links.append(h("a", { class: "button-link", href: `/api/runs/${id}/series.mcap`, download: `run-${id}.mcap`, id: "mcap", title: "For Foxglove, Lichtblick, PlotJuggler, Rerun" }, "Download MCAP"));
+  if (!hasSamples) links.querySelector("#mcap")?.remove();
   if (!terminal) links.append(h("a", { class: "button-link primary", href: `#/live/${id}` }, "Watch live"));
-  if (timing.mode === "realtime") links.append(h("a", { class: "button-link", href: `#/timing/${id}` }, "Timing"));
+  if (timing.mode === "realtime" && hasSamples) links.append(h("a", { class: "button-link", href: `#/timing/${id}` }, "Timing"));
   links.append(h("a", { class: "button-link", href: `#/compare?a=run:${id}` }, "Compare with another run…"));
   root.append(
     h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Campaigns"), " › ", h("a", { href: `#/campaign/${run.campaign_id}` }, `campaign ${run.campaign_id}`), " › ", `run ${id}`),
     h("h1", {}, `Run ${id}: ${run.label} `, runVerdictBadge(run), " ", badge(run.status)),
     budgetBanner(run, timing.mode === "realtime" ? `#/timing/${id}` : null) || "",
+    errored ? runErrorBanner(run, hasSamples) : "",
     metaList([
       ["Firmware", firmwareText(run.firmware)],
       ["Link / timing", `${run.link} · ${timing.mode || "lockstep"} at ${timing.rate_hz || 1000} Hz`],
@@ -55,8 +63,8 @@ export async function runView(root, [id], ctx) {
       ["Duration", run.metrics ? `${num(run.metrics.duration_s)} s (${run.metrics.samples} samples)` : "—"],
       ["Started", date(run.started_at)],
       ["Wall time", elapsed(run.started_at, run.finished_at)],
-      run.end && run.end.status !== "completed" ? ["Ended", JSON.stringify(run.end)] : null,
-      run.error ? ["Error", h("span", { class: "fail-text" }, run.error)] : null,
+      run.end && run.end.status !== "completed" ? ["Ended", endText(run.end)] : null,
+      run.error && !errored ? ["Error", h("span", { class: "fail-text" }, run.error)] : null,
     ]),
     links,
   );
@@ -82,19 +90,31 @@ export async function runView(root, [id], ctx) {
     sec.querySelector("h2").append(" ", badge("not counted", "invalid"));
     return sec;
   };
-  root.append(
-    counted(section(
-      "Verdicts",
-      invalid ? h("p", { class: "muted" }, "The rig broke its timing budget: these criteria were evaluated, but the run is neither a pass nor a fail.") : null,
-      criteria.length
-        ? h("ul", { class: "criteria", id: "verdicts" }, criteria.map(criterionCard))
-        : h("p", { class: "muted" }, "This scenario has no criteria."),
-    )),
-  );
+  const limits = await runLimits(run);
+  const cards = () => h("ul", { class: "criteria", id: "verdicts" }, criteria.map((v) => criterionCard(v, { tiltDeg: limits.tiltDeg, metrics: run.metrics })));
+  if (errored) {
+    // Criteria evaluated over the data up to the end are shown for what they are; none: no card.
+    if (criteria.length) {
+      const sec = section("Verdicts", h("p", { class: "muted", id: "verdicts-partial" }, "The run did not complete: these criteria were evaluated over its data up to the end, but the run is neither a pass nor a fail."), cards());
+      sec.classList.add("not-counted");
+      sec.dataset.notCounted = "true";
+      sec.querySelector("h2").append(" ", badge("not counted", "none"));
+      root.append(sec);
+    }
+  } else {
+    root.append(
+      counted(section(
+        "Verdicts",
+        invalid ? h("p", { class: "muted" }, "The rig broke its timing budget: these criteria were evaluated, but the run is neither a pass nor a fail.") : null,
+        criteria.length ? cards() : h("p", { class: "muted" }, "This scenario has no criteria."),
+      )),
+    );
+  }
+  // No samples: no plots, no steps, no metrics to show.
+  if (!hasSamples) return;
 
   // Plots, sharing a cursor; a drag-select on any of them zooms all to that window, asking the
   // server for the window's decimated samples (peaks kept).
-  const limits = await runLimits(run);
   const plotBox = h("div", { class: "plots" });
   const fromInput = h("input", { id: "zoom-from", type: "number", step: "any", inputmode: "decimal", size: 7 });
   const toInput = h("input", { id: "zoom-to", type: "number", step: "any", inputmode: "decimal", size: 7 });
@@ -187,6 +207,42 @@ export async function runView(root, [id], ctx) {
   }
 }
 
+/** How many samples a finished run stored: its metrics say; a run without metrics is asked. */
+async function sampleCount(run, id, ctx) {
+  if (run.metrics && typeof run.metrics.samples === "number") return run.metrics.samples;
+  try {
+    const d = await api(`/api/runs/${id}/series?max_points=2&channels=theta`, { signal: ctx.signal });
+    return d.samples || 0;
+  } catch (e) {
+    if (e.name === "AbortError") throw e;
+    return 0;
+  }
+}
+
+/** A run's end record (`{status, at_s, message}`) in words. */
+function endText(end) {
+  const at = typeof end.at_s === "number" ? ` at t = ${num(end.at_s, 4)} s` : "";
+  return `${end.status}${at}${end.message ? `: ${end.message}` : ""}`;
+}
+
+/** The banner of a run that did not complete: why (its error, prominently), and what is kept. */
+function runErrorBanner(run, hasSamples) {
+  const at = run.end && typeof run.end.at_s === "number" ? ` at t = ${num(run.end.at_s, 4)} s` : "";
+  const what = { link_lost: `the link to the DUT was lost${at}`, interrupted: `it was interrupted${at}`, error: "it ended in an error" }[run.status] || run.status;
+  return h(
+    "div",
+    { class: "banner banner-error", id: "run-error", role: "alert" },
+    h("strong", {}, "This run did not complete: "),
+    `${what}, so it has no verdict.`,
+    h("br"),
+    h("span", { class: "run-error-text" }, run.error || (run.end && run.end.message) || "no error recorded"),
+    h("br"),
+    h("span", { class: "banner-detail" }, hasSamples
+      ? "Its data up to the end is kept: the plots, metrics and downloads below cover it."
+      : "No samples were recorded: there is nothing to plot or download."),
+  );
+}
+
 /** Where the run ran (`local` or an agent's name; a dash on an older server), and its attempt. */
 function rigText(run) {
   if (!run.rig) return h("span", { id: "run-rig" }, "—");
@@ -223,22 +279,22 @@ function stepsSection(steps, ctx) {
   const box = h("div", { class: "plots" });
   const sec = section(
     "Force staircase: per step (paper Fig. 9)",
-    h("p", { class: "muted" }, "Each step: the true disturbance torque, the mean of the estimate over the step (after the observer settles), and its standard deviation (right axis)."),
+    h("p", { class: "muted" }, "Each step: the true disturbance torque τ_d, the mean of the estimate over the step (after the observer settles) on the left axis, and the estimate's standard deviation on its own, right axis (green)."),
     box,
   );
   const categories = steps.map((s, i) => `step ${i + 1}`);
   queueMicrotask(() => {
     const p = barPlot(box, {
       name: "run-steps",
-      title: "Per-step torque: true, estimated mean, estimated std",
+      title: "Per-step torque τ_d: true, estimated mean (left axis), estimated std (right axis)",
       categories,
       xLabel: `staircase step [#] (+${num(steps[0].true_force_n, 4)} N each)`,
-      yLabel: "torque [N·m]",
-      y2Label: "std of estimate [N·m]",
+      yLabel: "torque τ_d [N·m]",
+      y2Label: "std of the estimate [N·m]",
       groups: [
-        { label: "T_d true [N·m]", values: steps.map((s) => s.true_torque_nm), stroke: COLORS.blue, fill: "rgba(31, 95, 191, 0.55)" },
-        { label: "T̂_d mean [N·m]", values: steps.map((s) => s.mean_td_hat_nm), stroke: COLORS.orange, fill: "rgba(217, 115, 13, 0.55)" },
-        { label: "T̂_d std [N·m]", values: steps.map((s) => s.std_td_hat_nm), stroke: COLORS.green, fill: "rgba(46, 125, 50, 0.55)", scale: "y2" },
+        { label: "τ_d true [N·m]", values: steps.map((s) => s.true_torque_nm), stroke: COLORS.blue, fill: "rgba(31, 95, 191, 0.55)" },
+        { label: "τ̂_d mean [N·m]", values: steps.map((s) => s.mean_td_hat_nm), stroke: COLORS.orange, fill: "rgba(217, 115, 13, 0.55)" },
+        { label: "τ̂_d std [N·m] (right axis)", values: steps.map((s) => s.std_td_hat_nm), stroke: COLORS.green, fill: "rgba(46, 125, 50, 0.55)", scale: "y2" },
       ],
     });
     ctx.onCleanup(() => p.destroy());
@@ -250,7 +306,7 @@ function stepsSection(steps, ctx) {
       h(
         "table",
         { class: "data compact", id: "steps" },
-        h("thead", {}, h("tr", {}, ["Step", "Window [s]", "True F [N]", "True T [N·m]", "Mean T̂ [N·m]", "Error [%]", "Std T̂ [N·m]", "Samples"].map((c) => h("th", { scope: "col" }, c)))),
+        h("thead", {}, h("tr", {}, ["Step", "Window [s]", "True F [N]", "True τ_d [N·m]", "Mean τ̂_d [N·m]", "Error [%]", "Std τ̂_d [N·m]", "Samples"].map((c) => h("th", { scope: "col" }, c)))),
         h(
           "tbody",
           {},

@@ -19,6 +19,7 @@ pub mod openapi;
 mod presets;
 mod rigs;
 mod runs;
+mod runs_mcap;
 mod search;
 mod send_deadline;
 pub mod series_cache;
@@ -104,6 +105,7 @@ pub(crate) fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(runs::get_one))
         .routes(routes!(runs::series))
         .routes(routes!(runs::series_csv))
+        .routes(routes!(runs::series_mcap))
         .routes(routes!(live::live))
         .routes(routes!(compare::compare))
         .routes(routes!(rigs::list))
@@ -144,6 +146,9 @@ pub(crate) async fn health(State(state): State<AppState>) -> Json<Value> {
         "status": "ok",
         "version": env!("CARGO_PKG_VERSION"),
         "host": state.runner.host_report(),
+        // Whether writes need a bearer token (never the token itself): the dashboard shows its
+        // token box only then.
+        "auth": {"token_required": state.config.token.is_some()},
     }))
 }
 

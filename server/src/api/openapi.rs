@@ -44,6 +44,14 @@ pub struct Health {
     /// `budget` they were held to and the `verdict` (highest rate held).
     #[schema(value_type = Object)]
     pub host: serde_json::Value,
+    pub auth: HealthAuth,
+}
+
+/// What `/api/health` says of the server's authentication (never a credential).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct HealthAuth {
+    /// Whether requests that change something need `Authorization: Bearer <token>`.
+    pub token_required: bool,
 }
 
 /// Declares the bearer scheme the mutating endpoints name.
@@ -69,7 +77,7 @@ impl Modify for BearerAuth {
     ),
     // The API's paths come from `api_routes`; this one is served by Swagger UI's router.
     paths(openapi_json),
-    components(schemas(ErrorBody, ErrorDetail, Created, Health)),
+    components(schemas(ErrorBody, ErrorDetail, Created, Health, HealthAuth)),
     modifiers(&BearerAuth),
     tags(
         (name = "server"), (name = "model"), (name = "metrics"), (name = "campaigns"), (name = "runs"), (name = "compare"),
