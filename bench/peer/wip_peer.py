@@ -2,7 +2,7 @@
 """Peer implementation of wiprig's `paper-b` HFMC-on run, written the way a control engineer
 would write it: numpy/scipy, one plain loop over the 1 ms samples.
 
-Same plant (shared/reference-rig.md, "Nonlinear plant"; reference parameters), same RK4 at the
+Same plant (docs/model.md, "Nonlinear plant"; reference parameters), same RK4 at the
 same step (1 substep per 1 ms sample, voltage and push held over it), same sensors as the
 firmware sees them (encoder counts on the motor shaft measuring n (phi - theta), 16-bit gyro
 word, 12-bit accelerometer words at 0.25 m above the axle, noise and bias off), same firmware
@@ -19,7 +19,7 @@ zone, discrete LQR designed on the ZOH model), and the same lockstep order of op
         x     = RK4(x, T, V, F)
 
 Prints the figures as JSON. `--self-test` checks the linearization and the gains against the
-figures in shared/reference-rig.md and README.md.
+figures in docs/model.md and README.md.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ import scipy.signal
 
 TAU = 2.0 * math.pi
 
-# --- reference parameter set (plant-emulator/src/params.rs, shared/reference-rig.md) ----------
+# --- reference parameter set (plant-emulator/src/params.rs, docs/model.md) ----------
 P = dict(M=25.0, l_cg=0.32, d=0.70, I_cg=2.0, m=2.0, r=0.15, J=0.025, J_m=5e-4, b_m=7e-4,
          K_t=0.07, K_e=0.07, R_m=0.10, n=14.0, V_max=24.0, g=9.81)
 
@@ -368,7 +368,7 @@ def self_test():
         if not ok:
             fails.append(name)
 
-    # shared/reference-rig.md, "Figures computed from this set"
+    # docs/model.md, "Figures this set gives"
     check("alpha", C["alpha"], 19.6, 5e-3)
     check("beta", C["beta"], 19.48, 5e-3)
     check("A", A, [[0, 1, 0, 0], [0, -34.37, -24.13, 34.37], [0, 0, 0, 1],
@@ -397,7 +397,7 @@ def self_test():
           np.ones(4), 1e-9)
     check("discrete closed loop stable", np.max(np.abs(np.linalg.eigvals(
         d["Ad"] - np.outer(d["Bd"], d["Kd"])))) < 1.0, True, 0)
-    # reference-rig.md, observer table: moment gain at p = 20
+    # docs/model.md, observer table: moment gain at p = 20
     check("L (moment, p = 20)", d["L"], [0, -44.76, 0, -135.53], 6e-3)
     check("L W = p", d["L"] @ W, OBSERVER_POLE, 1e-9)
     check("L B = 0 (motor constants drop out)", d["g_u"], 0.0, 0.0)
@@ -446,7 +446,7 @@ def main(argv=None):
                     help="hold the figures against `wiprig run ... --json OURS_JSON` (max tilt "
                     "within 1 %%, final phi within 2 %%); exit 1 if they disagree")
     ap.add_argument("--self-test", action="store_true",
-                    help="check linearization, K, K_d and L against reference-rig.md and exit")
+                    help="check linearization, K, K_d and L against docs/model.md and exit")
     args = ap.parse_args(argv)
     if args.self_test:
         return 0 if self_test() else 1

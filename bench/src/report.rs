@@ -32,7 +32,7 @@ impl Target {
 /// One measured figure.
 #[derive(Debug, Clone, Serialize)]
 pub struct Figure {
-    /// The item (1-6).
+    /// The item of the figures list (1-6) the figure belongs to.
     pub item: u8,
     pub name: String,
     pub value: f64,

@@ -1,7 +1,7 @@
 //! Item 4: the store. Persist one 60 s full-rate run (12 channels: every chunk, then the run's
 //! end, as the runner does when none went in during the run), fetch a
 //! 2000-point 6-channel decimated series through the API (`GET /api/runs/{id}/series`), bytes
-//! per run. The baseline is the codec the store used before issue 8 (raw, deflate and
+//! per run. The baseline is the codec the store used before the zstd layout (raw, deflate and
 //! xor+shuffle+deflate all tried, the smallest kept, one channel after the other), measured on the
 //! same series: its encode plus the same inserts, its bytes, and the same fetch of a run whose
 //! chunks were stored that way.

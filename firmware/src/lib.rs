@@ -11,6 +11,8 @@
 
 pub mod controller;
 
+#[cfg(feature = "serial")]
+pub mod command;
 #[cfg(feature = "std")]
 pub mod design;
 #[cfg(feature = "std")]

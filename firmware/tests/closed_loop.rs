@@ -1,6 +1,6 @@
 //! The reference firmware in closed loop with the plant emulator, in-process and without the
 //! wire: every sample goes plant -> raw sensors -> SensorFrame -> Session -> ActuatorFrame ->
-//! plant, as the rig will do it. The checks are the paper's experiments (reference-rig.md).
+//! plant, as the rig will do it. The checks are the paper's experiments (docs/model.md).
 
 use std::f64::consts::PI;
 use wiprig_firmware::controller::HfmcConfig;

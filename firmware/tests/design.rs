@@ -351,7 +351,7 @@ fn observer_gains_place_the_pole_and_match_the_table() {
             assert!((lw - pole).abs() < 1e-12 * pole, "{choice}: L W = {lw}");
         }
     }
-    // reference-rig.md, p = 20: vector, noise*, N per V, N per deg pitch bias.
+    // docs/model.md, p = 20: vector, noise*, N per V, N per deg pitch bias.
     // (choice, vector, (noise*, half a unit of its last printed digit), N/V, N/deg)
     #[rustfmt::skip]
     let table = [

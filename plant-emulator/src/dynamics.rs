@@ -1,6 +1,6 @@
 //! Nonlinear WIP + motor dynamics, stepped by fixed-step RK4 with explicit state and `dt`.
 //!
-//! Equations (reference-rig.md, "Nonlinear plant"), with w = phi' - theta' the motor speed
+//! Equations (docs/model.md, "Nonlinear plant"), with w = phi' - theta' the motor speed
 //! relative to the body (per unit gear ratio) and T_m the total motor torque on the wheels:
 //!
 //! ```text

@@ -5,7 +5,7 @@
 //! no clock, no I/O and no global state, and noise comes from a seeded, named RNG, so a run is
 //! reproducible bit for bit. The wall clock lives only in the rig's real-time loop.
 //!
-//! Sign conventions follow the paper (see `shared/reference-rig.md`): `phi` is the absolute wheel
+//! Sign conventions follow the paper (see `docs/model.md`): `phi` is the absolute wheel
 //! angle (positive rolling toward +x), `theta` the pitch from vertical in the same rotational sense
 //! (positive leaning toward +x), and the disturbance force `F_d` is positive when it points toward
 //! **-x**, so a static positive `F_d` makes the robot lean forward into it.

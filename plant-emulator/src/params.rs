@@ -106,7 +106,7 @@ enum Bound {
 }
 
 impl Params {
-    /// The project's assumed reference set (`shared/reference-rig.md`): a ~1 m robot with a 14:1
+    /// The project's assumed reference set (`docs/model.md`): a ~1 m robot with a 14:1
     /// belt reduction and 24 V batteries. The paper publishes no values; these are documented as
     /// assumed and physically consistent.
     pub const fn reference() -> Self {
@@ -216,7 +216,7 @@ impl Params {
         Ok(())
     }
 
-    /// Lumped coefficients of the equations of motion (reference-rig.md, "Nonlinear plant").
+    /// Lumped coefficients of the equations of motion (docs/model.md, "Nonlinear plant").
     pub fn coefficients(&self) -> Coefficients {
         let n2jm = 2.0 * self.n * self.n * self.J_m;
         Coefficients {

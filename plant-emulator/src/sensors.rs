@@ -9,7 +9,7 @@
 //! caller samples at the DUT's rate and passes that rate in, because white-noise sigma per sample
 //! depends on it.
 //!
-//! Conventions (see `shared/reference-rig.md`): `phi` is the absolute wheel angle, `theta` the
+//! Conventions (see `docs/model.md`): `phi` is the absolute wheel angle, `theta` the
 //! pitch, both positive toward +x. The encoders sit on the body, so they measure the wheel angle
 //! relative to the body, `phi - theta` (times the gear ratio `n` on the motor shaft). Body axes:
 //! `x_b = (cos theta, -sin theta)` (forward along the body's "floor"), `z_b = (sin theta, cos theta)`

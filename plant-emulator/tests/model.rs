@@ -1,5 +1,5 @@
 //! The plant model checked against independent computations: the reference figures (computed
-//! with another tool, reference-rig.md), finite differences of the nonlinear model, energy
+//! with another tool, docs/model.md), finite differences of the nonlinear model, energy
 //! bookkeeping, closed-form equilibria, and a much finer integration step.
 
 use nalgebra::{Matrix4, Vector4};
@@ -206,7 +206,7 @@ fn static_force_gives_the_exact_steady_lean() {
             (lhs - rhs).abs() < 1e-8 * rhs,
             "{weights} weights: {lhs} vs {rhs}"
         );
-        // Small-angle figure of reference-rig.md: about 3.04 deg per weight.
+        // Small-angle figure of docs/model.md: about 3.04 deg per weight.
         let per_weight = s.theta.to_degrees() / weights;
         assert!(close(per_weight, 3.04, 0.08), "{per_weight} deg per weight");
     }

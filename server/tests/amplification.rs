@@ -26,7 +26,7 @@ fn assert_rss_bounded(server: &Server, what: &str) {
     );
 }
 
-/// The issue's request, byte for byte: a staircase of 4294967295 steps in a 0.2 s run.
+/// The request that once amplified, byte for byte: a staircase of 4294967295 steps in a 0.2 s run.
 const STAIRCASE: &str = r#"{"spec":{"name":"oom","scenarios":[{"name":"s","duration_s":0.2,"disturbance":{"segments":[{"type":"staircase","start_s":0,"mass_per_step_kg":0.5,"interval_s":1,"count":4294967295}]}}]}}"#;
 
 #[test]

@@ -104,18 +104,22 @@ fn monte_carlo() -> CampaignSpec {
     .unwrap()
 }
 
-/// (what, digest) recorded before the engine's redesign. The links agree with each other bit
-/// for bit, as they must: the same DUT session behind every transport.
+/// (what, digest). Recorded before the engine's redesign, and again when the estimate lag
+/// (`fd_estimate_lag_s`) became the delay between the true force's and the estimate's
+/// crossings of 90 % of the change's peak: with that one metric left out, the digests of the
+/// code before and after that change were equal (every sample and every other metric the same).
+/// The links agree with each other bit for bit, as they must: the same DUT session behind every
+/// transport.
 const RECORDED: [(&str, u64); 9] = [
-    ("paper-a in-process", 0x24b4657c833dce42),
-    ("paper-a wire", 0x24b4657c833dce42),
-    ("paper-b in-process", 0x85ea3db9aa10b6ce),
-    ("paper-b wire", 0x85ea3db9aa10b6ce),
-    ("paper-b pty", 0x85ea3db9aa10b6ce),
-    ("firmware-compare pty", 0xf60afc1d2f954409),
-    ("monte-carlo in-process", 0x25299e123ed7f74c),
-    ("monte-carlo wire", 0x25299e123ed7f74c),
-    ("monte-carlo pty", 0x25299e123ed7f74c),
+    ("paper-a in-process", 0xbd7783d485f74ca7),
+    ("paper-a wire", 0xbd7783d485f74ca7),
+    ("paper-b in-process", 0xaad30b344387fe07),
+    ("paper-b wire", 0xaad30b344387fe07),
+    ("paper-b pty", 0xaad30b344387fe07),
+    ("firmware-compare pty", 0x069a44524cb91235),
+    ("monte-carlo in-process", 0x8e5336e0881aaac2),
+    ("monte-carlo wire", 0x8e5336e0881aaac2),
+    ("monte-carlo pty", 0x8e5336e0881aaac2),
 ];
 
 fn spec_of(what: &str) -> CampaignSpec {

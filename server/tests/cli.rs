@@ -311,7 +311,8 @@ fn run_exits_1_when_a_criterion_fails_and_says_which() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("max_tilt_deg"));
+    // The summary table is the command's output (stdout).
+    assert!(String::from_utf8_lossy(&out.stdout).contains("max_tilt_deg"));
     let xml = std::fs::read_to_string(&junit).unwrap();
     assert!(
         xml.contains("failures=\"2\""),

@@ -694,3 +694,55 @@ fn timing_metrics_answer_by_name_and_lockstep_jitter_fails_with_a_reason() {
     assert_eq!(real_time.jitter_histogram.len(), 4);
     assert!(!criteria::evaluate(&list[..1], &m, &[], Some(&real_time))[0].passed);
 }
+
+#[test]
+fn lag_of_a_delayed_noisy_estimate_of_a_push_is_its_delay_not_a_sample() {
+    // A 1 s half-sine push of 50 N; the estimate is the force 40 ms late plus noise of about
+    // 3 N (a deterministic LCG, uniform in +-5 N): noise crosses any fraction of the change so
+    // far at the onset, but not 90 % of the push's peak for 5 samples running.
+    let (dt, delay, t_on) = (1e-3, 0.04, 0.5);
+    let push = |t: f64| {
+        if (t_on..t_on + 1.0).contains(&t) {
+            50.0 * (std::f64::consts::PI * (t - t_on)).sin()
+        } else {
+            0.0
+        }
+    };
+    let mut state: u64 = 12345;
+    let mut noise = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10.0
+    };
+    let samples: Vec<Sample> = (0..3000)
+        .map(|k| {
+            let t = k as f64 * dt;
+            Sample {
+                fd_true: push(t),
+                fd_hat: push(t - delay) + noise(),
+                ..at(t)
+            }
+        })
+        .collect();
+    let m = run(config(dt), &samples);
+    let lag = m.fd_estimate_lag_s.expect("lag measured");
+    // Noise moves the estimate's crossing by a few samples around the delay (the level is
+    // crossed where the sine is flat, so a 5 N sample shifts it by up to ~20 ms): close to
+    // 40 ms, and far from the one-sample lag the old reading gave.
+    assert!((lag - delay).abs() < 0.025, "lag {lag}");
+    assert!(lag > 10.0 * dt, "lag {lag}");
+    // The same without noise is the delay to within a sample.
+    let clean: Vec<Sample> = (0..3000)
+        .map(|k| {
+            let t = k as f64 * dt;
+            Sample {
+                fd_true: push(t),
+                fd_hat: push(t - delay),
+                ..at(t)
+            }
+        })
+        .collect();
+    let lag = run(config(dt), &clean).fd_estimate_lag_s.unwrap();
+    assert!((lag - delay).abs() <= dt, "clean lag {lag}");
+}

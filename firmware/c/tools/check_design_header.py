@@ -6,12 +6,12 @@
 The header (`wiprig design --emit c-header`) prints the parameter set it was designed for on its
 "Params:" line. From those parameters alone, without any Rust code, this script derives
 
-- the linearization at the upright equilibrium (shared/reference-rig.md, "Nonlinear plant"):
+- the linearization at the upright equilibrium (docs/model.md, "Nonlinear plant"):
       E0 = [[E11, E12], [E12, E22]],  E0 [phi'', theta'']' = rhs,
       A rows 2/4 = E0^-1 [[0, -beta, 0, beta], [0, beta, M g l, -beta]],
       B = E0^-1 [alpha, -alpha],  W = E0^-1 [-r, -d],
 - the unit-pole observer bases L1 (L1 W = 1) of the three gain choices
-  (firmware/src/design/observer.rs module docs; reference-rig.md table), and
+  (firmware/src/design/observer.rs module docs; docs/model.md table), and
   L1A = L1 A, L1B = L1 B (ObserverBasis; on the DSP L = p L1 for any pole p),
 
 and checks that the header's WIPRIG_OBS_<CHOICE>_L1 / _L1A / _L1B, WIPRIG_WHEEL_RADIUS,

@@ -2,7 +2,7 @@
 //! integrated into a wheel-angle reference so the robot yields instead of resisting.
 
 /// HFMC settings. With F_d positive toward -x, `h` must be negative for the robot to move
-/// with the push (reference-rig.md).
+/// with the push (docs/model.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
 pub struct HfmcConfig {

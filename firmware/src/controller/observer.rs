@@ -1,7 +1,7 @@
 //! The reduced-order disturbance observer in discrete form, as the DSP runs it: one state z and
 //! a handful of multiply-adds per sample. The coefficients come from the design tools.
 //!
-//! Continuous Gopinath form (reference-rig.md): z' = -L W z - (L W L + L A) y - L B u,
+//! Continuous Gopinath form (docs/model.md): z' = -L W z - (L W L + L A) y - L B u,
 //! F_hat = z + L y, with y = [phi, phi', theta, theta'] and u the *applied* (saturated) voltage.
 //! Discretized exactly for z under a zero-order hold of y and u over one sample:
 //! z[k+1] = a_z z[k] + g_y . y[k] + g_u u[k].

@@ -1,5 +1,5 @@
-//! Quick checks of a gain against the reference figures (reference-rig.md, "Figures computed
-//! from this set"): the static response to a weight hung at d, and the nonlinear response to a
+//! Quick checks of a gain against the reference figures (docs/model.md, "Figures this set
+//! gives"): the static response to a weight hung at d, and the nonlinear response to a
 //! half-sine push with ideal state feedback. These are design aids for choosing Q and R, not the
 //! rig: no sensors, no observer, no HFMC, no protocol.
 

@@ -1,4 +1,4 @@
-//! Gains of the reduced-order disturbance observer (reference-rig.md, "Reduced-order
+//! Gains of the reduced-order disturbance observer (docs/model.md, "Reduced-order
 //! disturbance observer") and their exact discretization for the firmware.
 //!
 //! The measured part is x_a = y = [phi, phi', theta, theta'], the estimated part x_b = F_d with

@@ -215,7 +215,7 @@ bitmask! {
 
 code_enum! {
     /// Which reduced-order disturbance-observer gain L the DUT uses (see
-    /// shared/reference-rig.md): all place the same pole, they differ in noise and
+    /// docs/model.md): all place the same pole, they differ in noise and
     /// model-error sensitivity, which is what a campaign compares.
     pub enum ObserverKind {
         /// L makes L*y the angular momentum about the wheel contact point

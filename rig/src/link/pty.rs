@@ -174,6 +174,11 @@ impl Link for SerialLink {
     }
 }
 
+/// Set by [`FirmwareCommand::serve_from_self`].
+static SELF_FIRMWARE: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+/// Set by [`FirmwareCommand::c_firmware_built_at`].
+static BUILT_C_FIRMWARE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+
 /// The firmware program a `pty` link runs: an executable and its arguments; the link appends
 /// `--port PATH`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -192,18 +197,67 @@ impl FirmwareCommand {
         }
     }
 
-    /// The Rust firmware binary: `$WIPRIG_FIRMWARE`, else `wiprig-firmware` next to the running
-    /// executable (or one directory up, where cargo puts binaries relative to test executables),
-    /// else from `PATH`.
+    /// The Rust firmware: `$WIPRIG_FIRMWARE`; else this very executable, when it declared it
+    /// is the firmware too ([`FirmwareCommand::serve_from_self`]: the `wiprig` binary, whose
+    /// `wiprig firmware` is the same code and version as its rig); else `wiprig-firmware` next
+    /// to the running executable (or one directory up, where cargo puts binaries relative to
+    /// test executables), else from `PATH`.
     pub fn rust_firmware() -> Self {
+        if std::env::var_os("WIPRIG_FIRMWARE").is_none()
+            && let Some(args) = SELF_FIRMWARE.get()
+            && let Ok(program) = std::env::current_exe()
+        {
+            return Self {
+                program,
+                args: args.clone(),
+            };
+        }
         Self::find("WIPRIG_FIRMWARE", "wiprig-firmware", &[])
+    }
+
+    /// Declares that the running executable is also the Rust firmware, started with `args`
+    /// (then `--port PATH`): from then on the pty link starts it for the `rust` firmware, so a
+    /// single installed binary runs every preset. Process-wide, set once at start.
+    pub fn serve_from_self(args: &[&str]) {
+        let _ = SELF_FIRMWARE.set(args.iter().map(|a| a.to_string()).collect());
+    }
+
+    /// What to do when `program` cannot be started: the command that builds it.
+    fn build_hint(program: &std::path::Path) -> &'static str {
+        match program.file_name().and_then(|n| n.to_str()) {
+            Some("wiprig-fw-c") => {
+                "; build the C firmware with `make -C firmware/c` (it goes to firmware/c/build/), \
+                 or point WIPRIG_FIRMWARE_C at it"
+            }
+            Some("wiprig-firmware") => {
+                "; build it with `cargo build --release --bin wiprig-firmware`, run the rig from \
+                 the `wiprig` binary (which is the firmware too), or point WIPRIG_FIRMWARE at it"
+            }
+            _ => "",
+        }
     }
 
     /// The fixed-point C firmware: `$WIPRIG_FIRMWARE_C`, else `wiprig-fw-c` next to the running
     /// executable, else `firmware/c/build/wiprig-fw-c` of the source tree the executable was
     /// built in (`make -C firmware/c` puts it there), else from `PATH`.
     pub fn c_firmware() -> Self {
-        Self::find("WIPRIG_FIRMWARE_C", "wiprig-fw-c", &["firmware/c/build"])
+        let found = Self::find("WIPRIG_FIRMWARE_C", "wiprig-fw-c", &["firmware/c/build"]);
+        // Nothing on disk where it is looked for: the build the binary brought, if it still is.
+        if !found.program.is_absolute()
+            && let Some(built) = BUILT_C_FIRMWARE.get().filter(|p| p.is_file())
+        {
+            return Self {
+                program: built.clone(),
+                args: vec![],
+            };
+        }
+        found
+    }
+
+    /// Declares where this binary's build put the C firmware (the server builds it with the
+    /// binary): used when none is found where [`FirmwareCommand::c_firmware`] looks first.
+    pub fn c_firmware_built_at(path: &str) {
+        let _ = BUILT_C_FIRMWARE.set(PathBuf::from(path));
     }
 
     fn find(var: &str, name: &str, in_tree: &[&str]) -> Self {
@@ -276,8 +330,9 @@ impl PtyLink {
             .spawn()
             .map_err(|e| {
                 LinkError::Open(format!(
-                    "cannot start firmware {}: {e}",
-                    firmware.program.display()
+                    "cannot start firmware {}: {e}{}",
+                    firmware.program.display(),
+                    FirmwareCommand::build_hint(&firmware.program),
                 ))
             })?;
         // Wait for the firmware to report its port open (its first stderr line), on a thread so

@@ -76,7 +76,7 @@ pub struct MetricsConfig {
 }
 
 impl Default for MetricsConfig {
-    /// The reference rig (reference-rig.md): 20 deg, d = 0.70 m, 1 kHz, 24 V.
+    /// The reference rig (docs/model.md): 20 deg, d = 0.70 m, 1 kHz, 24 V.
     fn default() -> Self {
         MetricsConfig {
             tilt_limit_deg: 20.0,

@@ -7,6 +7,7 @@
 //! [`RunMetrics::get`] and [`TimingMetrics::get`]. Each is one row of [`table::METRICS`].
 
 mod config;
+mod lag;
 pub mod table;
 
 pub use config::*;
@@ -40,25 +41,6 @@ impl Welford {
     fn rms(&self) -> Option<f64> {
         (self.n > 0).then(|| (self.mean * self.mean + (self.m2 / self.n as f64).max(0.0)).sqrt())
     }
-}
-
-/// Lag measurement state: baseline, then tracking one change, then done (first change only).
-#[derive(Debug, Clone, Copy, Default)]
-enum Lag {
-    #[default]
-    NoBaseline,
-    Baseline {
-        f0: f64,
-    },
-    Tracking {
-        f0: f64,
-        onset_t: f64,
-        prev: Option<(f64, f64)>,
-    },
-    Done {
-        onset_t: f64,
-        lag: Option<f64>,
-    },
 }
 
 #[derive(Debug, Clone, Default)]
@@ -191,7 +173,7 @@ pub struct MetricsAccumulator {
     final_phi: f64,
     max_abs_phi: f64,
     max_abs_v: f64,
-    lag: Lag,
+    lag: lag::LagTracker,
     steps: Vec<StepAcc>,
 }
 
@@ -299,41 +281,7 @@ impl MetricsAccumulator {
     }
 
     fn update_lag(&mut self, s: &Sample) {
-        let (frac, min_change) = (
-            self.config.lag_threshold_fraction,
-            self.config.lag_min_change_n,
-        );
-        let (f0, onset_t, prev) = match self.lag {
-            Lag::NoBaseline => {
-                self.lag = Lag::Baseline { f0: s.fd_true };
-                return;
-            }
-            Lag::Baseline { f0 } if (s.fd_true - f0).abs() > min_change => (f0, s.t, None),
-            Lag::Baseline { .. } | Lag::Done { .. } => return,
-            Lag::Tracking { f0, onset_t, prev } => (f0, onset_t, prev),
-        };
-        let delta = s.fd_true - f0;
-        if delta.abs() <= min_change {
-            self.lag = Lag::Done { onset_t, lag: None };
-            return;
-        }
-        let p = (s.fd_hat - f0) / delta;
-        if p < frac {
-            self.lag = Lag::Tracking {
-                f0,
-                onset_t,
-                prev: Some((s.t, p)),
-            };
-            return;
-        }
-        let t_cross = match prev {
-            Some((tp, pp)) if p > pp => tp + (frac - pp) / (p - pp) * (s.t - tp),
-            _ => s.t,
-        };
-        self.lag = Lag::Done {
-            onset_t,
-            lag: Some((t_cross - onset_t).max(0.0)),
-        };
+        (self.lag).update(s.t, s.fd_true, s.fd_hat, self.config.lag_min_change_n);
     }
 
     /// The figures so far (a live view can call this mid-run; allocates only `steps`).
@@ -342,11 +290,10 @@ impl MetricsAccumulator {
         let d = self.config.push_height_m;
         let period = self.config.sample_period_s;
         let end_t = self.first_t.map(|_| self.last_t + period);
-        let (onset, lag) = match self.lag {
-            Lag::Tracking { onset_t, .. } => (Some(onset_t), None),
-            Lag::Done { onset_t, lag } => (Some(onset_t), lag),
-            _ => (None, None),
-        };
+        let (onset, lag) = (
+            self.lag.onset(),
+            self.lag.lag(self.config.lag_threshold_fraction),
+        );
         let steps = self
             .steps
             .iter()

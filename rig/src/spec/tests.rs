@@ -82,3 +82,14 @@ fn a_disturbance_error_names_the_segment_and_field() {
         "{e}"
     );
 }
+
+#[test]
+fn a_json_syntax_error_names_the_object_it_is_in_and_says_it_is_the_json() {
+    let e = CampaignSpec::parse(r#"{"name": "x", "scenarios": [{"name": "a",}]}"#).unwrap_err();
+    assert_eq!(e.field, "scenarios[0]", "{e}");
+    assert!(e.reason.starts_with("not valid JSON:"), "{e}");
+    assert!(!e.to_string().contains('?'), "{e}");
+    let e = CampaignSpec::parse(r#"{"name": "x", "#).unwrap_err();
+    assert_eq!(e.field, "campaign", "{e}");
+    assert!(e.reason.contains("not valid JSON"), "{e}");
+}

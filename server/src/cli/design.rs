@@ -14,6 +14,7 @@ enum Emit {
 }
 
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct DesignArgs {
     /// Print JSON (the default unless --emit says otherwise).
     #[arg(long)]
@@ -28,10 +29,9 @@ pub struct DesignArgs {
     #[arg(
         long,
         value_name = "Q_PHI,Q_PHIDOT,Q_THETA,Q_THETADOT",
-        value_delimiter = ',',
-        num_args = 4
+        value_parser = wiprig_firmware::command::four_numbers
     )]
-    q: Option<Vec<f64>>,
+    q: Option<[f64; 4]>,
     /// LQR input weight.
     #[arg(long, value_name = "R")]
     r: Option<f64>,
@@ -49,8 +49,8 @@ pub struct DesignArgs {
 pub fn run(args: &DesignArgs) -> anyhow::Result<()> {
     let params = super::load_params(args.params.as_deref())?;
     let mut spec = DesignSpec::default();
-    if let Some(q) = &args.q {
-        spec.q = [q[0], q[1], q[2], q[3]];
+    if let Some(q) = args.q {
+        spec.q = q;
     }
     if let Some(r) = args.r {
         spec.r = r;

@@ -6,8 +6,12 @@ mod agent;
 mod bench;
 mod check_host;
 mod design;
+mod gate;
+mod mcap_out;
 mod model;
+mod progress;
 mod run;
+mod run_report;
 mod search;
 mod serve;
 mod sigbus;
@@ -21,7 +25,7 @@ use wiprig_plant_emulator::Params;
 /// The exit codes every subcommand keeps to, shown under `--help`.
 pub const EXIT_CODES: &str = "Exit codes:
   0  success (`run`: every run passed)
-  1  `run`: a run failed (a criterion, or the link to the DUT)
+  1  `run`: a run failed (a criterion, or the link to the DUT); `gate`: a metric regressed
   2  error: bad input, a run that could not be carried out, I/O
   3  `run`: no run failed, but in at least one the rig broke its own timing budget
      (a real-time run whose loop stalled): the DUT was not judged there";
@@ -45,11 +49,16 @@ enum Command {
     /// Run a campaign file or a preset on the rig and judge it (exit 0 pass, 1 fail, 2 error,
     /// 3 invalid: the rig broke its timing budget).
     Run(run::RunArgs),
+    /// Gate a candidate report against a baseline (both `wiprig run --json`): per scenario and
+    /// metric, a regression beyond the metric's tolerance and the noise (bootstrap CI) fails it
+    /// (exit 0 none regressed, 1 one did, 2 bad input).
+    Gate(gate::GateArgs),
     /// Search a campaign's `search` section: the push that breaks the controller, its smallest
     /// form and the envelope it survives (exit 0 when the search ran, whatever it found; 2 error).
     Search(search::SearchArgs),
-    /// List the built-in presets.
-    Presets,
+    /// List the built-in presets, or print one's spec (`presets show NAME`) as a starting point
+    /// for a campaign file of your own.
+    Presets(PresetsArgs),
     /// Run the HTTP API server.
     Serve(serve::ServeArgs),
     /// Run a rig agent on this host: take runs from a server, carry them out on this host's
@@ -58,13 +67,38 @@ enum Command {
     /// Measure the performance figures next to their baselines (targets reported, not enforced):
     /// runs the `wiprig-bench` binary built next to this one.
     Bench(bench::BenchArgs),
+    /// Be the Rust firmware on a serial port (what the pty link starts: the same code as the
+    /// `wiprig-firmware` binary); runs until the port closes.
+    Firmware(wiprig_firmware::command::FirmwareArgs),
     /// Measure the timing this host gives a real-time loop and the highest rate within the rig's
     /// budget (exit 0 when the check ran, whatever the verdict; 2 error).
     CheckHost(check_host::CheckHostArgs),
 }
 
+#[derive(Debug, clap::Args)]
+struct PresetsArgs {
+    #[command(subcommand)]
+    show: Option<PresetsCommand>,
+}
+
+#[derive(Debug, Subcommand)]
+enum PresetsCommand {
+    /// Print a preset's full campaign spec as JSON (`wiprig presets show paper-b > mine.json`).
+    Show {
+        /// The preset's name (`wiprig presets` lists them).
+        name: String,
+    },
+}
+
 /// Runs the CLI and returns the process exit code.
 pub fn main() -> ExitCode {
+    // This binary is the Rust firmware too (`wiprig firmware`): the pty link starts it, so an
+    // installed `wiprig` alone runs every preset.
+    crate::rig::link::FirmwareCommand::serve_from_self(&["firmware"]);
+    // And its build made the C firmware (see build.rs), when a C compiler was there.
+    if let Some(path) = option_env!("WIPRIG_BUILT_FW_C") {
+        crate::rig::link::FirmwareCommand::c_firmware_built_at(path);
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
@@ -89,7 +123,12 @@ pub fn main() -> ExitCode {
                 }
             };
         }
-        Command::Presets => list_presets(),
+        Command::Presets(args) => match args.show {
+            None => list_presets(),
+            Some(PresetsCommand::Show { name }) => show_preset(&name),
+        },
+        Command::Firmware(args) => wiprig_firmware::command::run(&args, "wiprig firmware"),
+        Command::Gate(args) => return gate::main(&args),
         Command::Search(args) => search::run(&args),
         Command::Model(args) => model::run(&args),
         Command::Simulate(args) => simulate::run(&args),
@@ -114,11 +153,43 @@ pub fn main() -> ExitCode {
 }
 
 fn list_presets() -> anyhow::Result<()> {
+    let presets = crate::rig::presets::PRESETS;
+    let width = presets.iter().map(|(n, _)| n.len()).max().unwrap_or(0);
     let mut out = String::new();
-    for (name, about) in crate::rig::presets::PRESETS {
-        out.push_str(&format!("{name:<10} {about}\n"));
+    for (name, about) in presets {
+        out.push_str(&format!("{name:<width$}  {about}\n"));
     }
     emit(&out)
+}
+
+fn show_preset(name: &str) -> anyhow::Result<()> {
+    let Some(text) = crate::rig::presets::preset_json(name) else {
+        let known: Vec<_> = crate::rig::presets::PRESETS
+            .iter()
+            .map(|(n, _)| *n)
+            .collect();
+        anyhow::bail!("no preset `{name}` (known: {})", known.join(", "));
+    };
+    let value: serde_json::Value = serde_json::from_str(text)?;
+    emit(&(serde_json::to_string_pretty(&value)? + "\n"))
+}
+
+/// Writes `text` to the file `path`, or to stdout when `path` is `-`.
+fn write_output(path: &Path, text: &str) -> anyhow::Result<()> {
+    use anyhow::Context;
+    if path.as_os_str() == "-" {
+        emit(text)
+    } else {
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    }
+}
+
+/// `s` as XML text or an attribute's value.
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// Writes command output to stdout. A closed pipe (`wiprig model | head`) ends the output

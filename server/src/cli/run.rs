@@ -1,22 +1,22 @@
 //! `wiprig run <campaign.json | preset>`: runs a campaign on the rig and judges it.
 //! Exit 0 when every criterion of every run passed, 1 when one failed, 2 on an error.
 
+use super::progress::Progress;
+use super::run_report::{Finished, junit_xml, results_json, summary_table, verdict_word};
 use crate::rig::campaign;
 use crate::rig::link::{LinkKind, SerialDevices};
-use crate::rig::lockstep::{RigError, RunEnd, RunResult, RunVerdict};
-use crate::rig::metrics;
+use crate::rig::lockstep::{RunResult, RunVerdict};
 use crate::rig::plan::{Limits, Plan, PlannedRun};
 use crate::rig::presets;
 use crate::rig::sink::{RunSink, SeriesChunk, SeriesCollector};
 use crate::rig::spec::{CampaignSpec, TimingMode};
 use anyhow::Context;
 use clap::Args;
-use serde_json::json;
-use std::io::IsTerminal;
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, Args)]
-#[command(after_help = super::EXIT_CODES)]
+#[command(after_help = super::EXIT_CODES, allow_negative_numbers = true)]
 pub struct RunArgs {
     /// A campaign file (JSON) or a preset name (`wiprig presets` lists them).
     #[arg(
@@ -48,7 +48,8 @@ pub struct RunArgs {
     /// Override the seed.
     #[arg(long)]
     seed: Option<u64>,
-    /// Write the results as JSON to this file (`-` for stdout).
+    /// Write the results as JSON to this file (`-` for stdout; the summary table, which goes
+    /// to stdout otherwise, then goes to stderr).
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
     /// Write JUnit XML (one testcase per run and per criterion).
@@ -60,6 +61,9 @@ pub struct RunArgs {
     /// Write each run's full-rate series as CSV into this folder.
     #[arg(long, value_name = "DIR")]
     csv_dir: Option<PathBuf>,
+    /// Write each run as an MCAP file (Foxglove, PlotJuggler, ...) into this folder.
+    #[arg(long, value_name = "DIR")]
+    mcap: Option<PathBuf>,
 }
 
 /// Outcome for the exit code (an error is the `Err` of [`run`]: exit 2).
@@ -147,22 +151,31 @@ fn from_search(report: &std::path::Path, pick: &str) -> anyhow::Result<CampaignS
 }
 
 /// `wiprig run`'s sink: with `--csv-dir`, each run's series, written as CSV when the run ends
-/// (a failure to write is kept, and reported after the summary).
+/// (a failure to write is kept, and reported after the summary); the progress of its rig time;
+/// and when it started (the sink is made as its run starts), for the run's wall time.
 struct CsvSink {
+    progress: Progress,
+    started: Instant,
     path: Option<PathBuf>,
+    /// With `--mcap`, where the run's MCAP file goes.
+    mcap: Option<super::mcap_out::McapOut>,
     series: SeriesCollector,
     error: Option<anyhow::Error>,
 }
 
 impl RunSink for CsvSink {
     fn chunk(&mut self, chunk: SeriesChunk) -> Result<(), SeriesChunk> {
-        match self.path {
-            Some(_) => self.series.chunk(chunk),
-            None => Ok(()),
+        self.progress.samples(chunk.len() as u64);
+        match (&self.path, &self.mcap) {
+            (None, None) => Ok(()),
+            _ => self.series.chunk(chunk),
         }
     }
 
-    fn finish(&mut self, _result: &RunResult) {
+    fn finish(&mut self, result: &RunResult) {
+        if let Some(mcap) = &self.mcap {
+            self.error = mcap.write(&self.series.series(), result).err();
+        }
         let Some(path) = &self.path else { return };
         if let Err(e) = std::fs::write(path, self.series.series().to_csv()) {
             self.error =
@@ -171,66 +184,81 @@ impl RunSink for CsvSink {
     }
 }
 
-/// A run of the plan and its outcome.
-type PlannedResult<'a> = (&'a PlannedRun, Result<RunResult, RigError>);
-
 pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     let plan = Plan::build(load(args)?, &Limits::default()).context("campaign")?;
     let spec = &plan.spec;
-    let progress = std::io::stderr().is_terminal();
+    let periods: f64 = (plan.runs.iter())
+        .map(|r| r.spec().scenarios[0].duration_s * f64::from(r.spec().timing.rate_hz))
+        .sum();
+    let progress = Progress::new(periods as u64);
     let workers = args.workers.unwrap_or_else(|| plan.max_workers());
     if let Some(dir) = &args.csv_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
+    if let Some(dir) = &args.mcap {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
     let csv_sink = |run: &PlannedRun| CsvSink {
+        progress: progress.clone(),
+        started: Instant::now(),
         path: (args.csv_dir.as_ref()).map(|d| d.join(format!("{}-{}.csv", spec.name, run.label))),
+        mcap: (args.mcap.as_deref()).map(|d| super::mcap_out::McapOut::new(d, &spec.name, run)),
         series: SeriesCollector::default(),
         error: None,
     };
+    // When each run ended (by ordinal), from the collecting thread as the workers hand them in.
+    let mut ended: std::collections::HashMap<u32, Instant> = Default::default();
     let finished = campaign::run_all(
         &plan,
         workers,
         &SerialDevices::Paths,
         csv_sink,
         |done, total, run, r| {
+            ended.insert(run.ordinal, Instant::now());
             let status = match r {
                 Ok(r) => verdict_word(r),
                 Err(_) => "ERROR",
             };
-            if progress {
-                eprintln!("[{done}/{total}] {} ... {status}", run.label);
-            }
+            let mode = run.spec().timing.mode;
+            progress.run_done(done, total, &run.label, status, r.as_ref().ok(), mode);
         },
     );
-    let mut results: Vec<PlannedResult> = Vec::with_capacity(finished.len());
+    progress.finish();
+    let mut results: Vec<Finished> = Vec::with_capacity(finished.len());
     let mut csv_error = None;
     for f in finished {
+        let run = &plan.runs[f.run];
+        let wall = ended.get(&run.ordinal).map_or(Duration::ZERO, |end| {
+            end.saturating_duration_since(f.sink.started)
+        });
         csv_error = csv_error.or(f.sink.error);
-        results.push((&plan.runs[f.run], f.result));
+        results.push((run, f.result, wall));
     }
-    eprint!("{}", summary_table(&results));
+    // The table is the command's output, on stdout, unless stdout carries the JSON report
+    // (`--json -`): then it goes to stderr, as the progress does.
+    let table = summary_table(&results);
+    if args.json.as_deref().is_some_and(|p| p.as_os_str() == "-") {
+        eprint!("{table}");
+    } else {
+        super::emit(&table)?;
+    }
     if let Some(e) = csv_error {
         return Err(e);
     }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&results_json(spec, &results))? + "\n";
-        if path.as_os_str() == "-" {
-            super::emit(&text)?;
-        } else {
-            std::fs::write(path, text)
-                .with_context(|| format!("cannot write {}", path.display()))?;
-        }
+        super::write_output(path, &text)?;
     }
     if let Some(path) = &args.junit {
         std::fs::write(path, junit_xml(spec, &results))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    if let Some((plan, Err(e))) = results.iter().find(|(_, r)| r.is_err()) {
+    if let Some((plan, Err(e), _)) = results.iter().find(|(_, r, _)| r.is_err()) {
         anyhow::bail!("run {} could not be carried out: {e}", plan.label);
     }
     let verdicts: Vec<RunVerdict> = results
         .iter()
-        .filter_map(|(_, r)| r.as_ref().ok().map(RunResult::verdict))
+        .filter_map(|(_, r, _)| r.as_ref().ok().map(RunResult::verdict))
         .collect();
     Ok(if verdicts.contains(&RunVerdict::Fail) {
         Outcome::SomeFailed
@@ -239,180 +267,4 @@ pub fn run(args: &RunArgs) -> anyhow::Result<Outcome> {
     } else {
         Outcome::AllPassed
     })
-}
-
-/// The summary's word for a run's verdict: a failure shouts.
-fn verdict_word(r: &RunResult) -> &'static str {
-    match r.verdict() {
-        RunVerdict::Pass => "pass",
-        RunVerdict::Fail => "FAIL",
-        RunVerdict::Invalid => "INVALID",
-    }
-}
-
-fn results_json(spec: &CampaignSpec, results: &[PlannedResult]) -> serde_json::Value {
-    let runs: Vec<_> = results
-        .iter()
-        .map(|(plan, r)| match r {
-            Ok(r) => json!({
-                "name": format!("{}/{}", spec.name, r.scenario),
-                "scenario": r.scenario,
-                "sweep": plan.values,
-                "verdict": r.verdict().as_str(),
-                "invalid": r.invalid,
-                "end": r.end,
-                "metrics": r.metrics,
-                "criteria": r.criteria,
-                "timing": r.timing,
-                "firmware": r.firmware,
-                "dut_reports": r.dut_reports,
-                "realtime": r.realtime,
-                "budget": r.budget,
-                "seed": r.seed,
-                "link": r.link,
-                // Where it ran, as a server's runs say it: `wiprig run` runs on this host.
-                "rig": "local",
-            }),
-            Err(e) => json!({"name": format!("{}/{}", spec.name, plan.label), "scenario": plan.label, "sweep": plan.values, "verdict": "error", "error": e.to_string(), "rig": "local"}),
-        })
-        .collect();
-    json!({"campaign": spec, "runs": runs})
-}
-
-/// One line per run: its verdict, the metrics table's headline figures with their units, and
-/// its criteria.
-fn summary_table(results: &[PlannedResult]) -> String {
-    let headline = metrics::table::headline();
-    let mut out = format!("{:<24} {:>7}", "scenario", "verdict");
-    for (_, h) in &headline {
-        out.push_str(&format!(" {:>w$}", h.cli_label, w = h.cli_width));
-    }
-    out.push_str("  criteria\n");
-    for (plan, r) in results {
-        match r {
-            Ok(r) => {
-                let failed: Vec<_> = r
-                    .criteria
-                    .iter()
-                    .filter(|v| !v.passed)
-                    .map(|v| v.message.clone())
-                    .collect();
-                let verdict = verdict_word(r);
-                let end = match &r.end {
-                    RunEnd::Completed => String::new(),
-                    RunEnd::LinkLost { at_s, message } => {
-                        format!(" (link lost at {at_s:.3} s: {message})")
-                    }
-                    RunEnd::Interrupted { at_s, reason } => {
-                        format!(" (interrupted at {at_s:.3} s: {reason})")
-                    }
-                };
-                let figures: String = (headline.iter())
-                    .map(|(d, h)| {
-                        let v = match d.field(&r.metrics, &r.timing) {
-                            Some(v) => format!("{v:.2} {}", d.unit),
-                            None => "-".into(),
-                        };
-                        format!(" {v:>w$}", w = h.cli_width)
-                    })
-                    .collect();
-                out.push_str(&format!(
-                    "{:<24} {:>7}{figures}  {}{}\n",
-                    r.scenario,
-                    verdict,
-                    match &r.invalid {
-                        Some(why) => format!("not judged: {why}"),
-                        None if failed.is_empty() => format!("{} passed", r.criteria.len()),
-                        None => failed.join("; "),
-                    },
-                    end
-                ));
-            }
-            Err(e) => out.push_str(&format!("{:<24} {:>7}  {e}\n", plan.label, "ERROR")),
-        }
-    }
-    out
-}
-
-fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
-/// JUnit XML: a testsuite per campaign, a testcase per run and one per criterion. An invalid
-/// run is an `<error>` (the rig's fault, not the DUT's) and its criteria are `<skipped>`: they
-/// were not judged.
-fn junit_xml(spec: &CampaignSpec, results: &[PlannedResult]) -> String {
-    let mut cases = String::new();
-    let (mut tests, mut failures, mut errors, mut skipped) = (0, 0, 0, 0);
-    for (plan, r) in results {
-        let class = xml_escape(&format!("{}.{}", spec.name, plan.label));
-        tests += 1;
-        match r {
-            Ok(r) if r.invalid.is_some() => {
-                errors += 1;
-                let time = r.metrics.duration_s;
-                let why = r.invalid.as_deref().unwrap_or_default();
-                cases.push_str(&format!(
-                    "  <testcase classname=\"{class}\" name=\"run\" time=\"{time}\"><error type=\"invalid\" message=\"{}\"/></testcase>\n",
-                    xml_escape(&format!("invalid, the DUT was not judged: {why}"))
-                ));
-                for v in &r.criteria {
-                    tests += 1;
-                    skipped += 1;
-                    let name = xml_escape(&format!("{} {} {}", v.metric, v.op, v.limit));
-                    cases.push_str(&format!(
-                        "  <testcase classname=\"{class}\" name=\"{name}\"><skipped message=\"not judged: the rig broke its timing budget\"/></testcase>\n"
-                    ));
-                }
-            }
-            Ok(r) => {
-                let time = r.metrics.duration_s;
-                if r.passed {
-                    cases.push_str(&format!(
-                        "  <testcase classname=\"{class}\" name=\"run\" time=\"{time}\"/>\n"
-                    ));
-                } else {
-                    failures += 1;
-                    let why = match &r.end {
-                        RunEnd::LinkLost { message, .. } => format!("link lost: {message}"),
-                        RunEnd::Interrupted { reason, .. } => format!("interrupted: {reason}"),
-                        RunEnd::Completed => "a criterion failed".to_string(),
-                    };
-                    cases.push_str(&format!(
-                        "  <testcase classname=\"{class}\" name=\"run\" time=\"{time}\"><failure message=\"{}\"/></testcase>\n",
-                        xml_escape(&why)
-                    ));
-                }
-                for v in &r.criteria {
-                    tests += 1;
-                    let name = xml_escape(&format!("{} {} {}", v.metric, v.op, v.limit));
-                    if v.passed {
-                        cases.push_str(&format!(
-                            "  <testcase classname=\"{class}\" name=\"{name}\"/>\n"
-                        ));
-                    } else {
-                        failures += 1;
-                        cases.push_str(&format!(
-                            "  <testcase classname=\"{class}\" name=\"{name}\"><failure message=\"{}\"/></testcase>\n",
-                            xml_escape(&v.message)
-                        ));
-                    }
-                }
-            }
-            Err(e) => {
-                errors += 1;
-                cases.push_str(&format!(
-                    "  <testcase classname=\"{class}\" name=\"run\"><error message=\"{}\"/></testcase>\n",
-                    xml_escape(&e.to_string())
-                ));
-            }
-        }
-    }
-    format!(
-        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuite name=\"{}\" tests=\"{tests}\" failures=\"{failures}\" errors=\"{errors}\" skipped=\"{skipped}\">\n{cases}</testsuite>\n",
-        xml_escape(&spec.name)
-    )
 }

@@ -62,13 +62,7 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
         campaign["search"] = serde_json::to_value(&search)?;
         out["campaign"] = campaign;
         out["scenario"] = scenario.into();
-        let json = serde_json::to_string_pretty(&out)?;
-        if path.as_os_str() == "-" {
-            println!("{json}");
-        } else {
-            std::fs::write(path, json)
-                .with_context(|| format!("cannot write {}", path.display()))?;
-        }
+        super::write_output(path, &(serde_json::to_string_pretty(&out)? + "\n"))?;
     }
     Ok(())
 }

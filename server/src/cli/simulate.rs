@@ -10,9 +10,11 @@ use wiprig_plant_emulator::PlantConfig;
 use wiprig_plant_emulator::disturbance::DisturbanceScript;
 
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
+#[command(group(clap::ArgGroup::new("format").required(true).args(["json", "csv"])))]
 pub struct SimulateArgs {
     /// Print JSON (columns as arrays).
-    #[arg(long, conflicts_with = "csv", required_unless_present = "csv")]
+    #[arg(long, conflicts_with = "csv")]
     json: bool,
     /// Print CSV (one sample per line, header first).
     #[arg(long)]

@@ -1,0 +1,181 @@
+//! What a new user of the `wiprig` binary runs into first: the comma form of `--q`, negative
+//! numbers reaching the validator, a format that must be chosen, the presets list and `presets
+//! show`, the summary table on stdout, the JUnit times, a link error said once, a JSON syntax
+//! error's place, and the binary being the firmware the pty link starts.
+
+use std::process::{Command, Output};
+
+mod common;
+
+fn wiprig(args: &[&str]) -> Output {
+    wiprig_with(args, &[])
+}
+
+fn wiprig_with(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_wiprig"));
+    c.args(args);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("spawn wiprig")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn design_takes_the_comma_form_of_q_and_shows_its_name_once() {
+    let out = wiprig(&["design", "--q", "1000,100,1,1"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["spec"]["q"], serde_json::json!([1000.0, 100.0, 1.0, 1.0]));
+    let out = wiprig(&["design", "--q", "1,2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("needs 4 comma-separated numbers"),
+        "{}",
+        text(&out.stderr)
+    );
+    let help = text(&wiprig(&["design", "--help"]).stdout);
+    let q = help
+        .lines()
+        .find(|l| l.trim_start().starts_with("--q"))
+        .unwrap();
+    assert_eq!(q.matches("Q_THETADOT").count(), 1, "{q}");
+    assert!(q.len() < 60, "the description is not pushed right: {q:?}");
+}
+
+#[test]
+fn negative_numbers_reach_the_validator_and_a_format_must_be_chosen() {
+    let out = wiprig(&["simulate", "--json", "--duration", "-1"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("duration") && err.contains("must be > 0"),
+        "{err}"
+    );
+    let out = wiprig(&["simulate", "--duration", "1"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("--json") && err.contains("--csv"), "{err}");
+}
+
+#[test]
+fn presets_are_aligned_and_show_prints_a_spec_that_runs() {
+    let out = text(&wiprig(&["presets"]).stdout);
+    let starts: Vec<usize> = out
+        .lines()
+        .map(|l| {
+            let name_end = l.find(' ').unwrap();
+            name_end + l[name_end..].find(|c: char| c != ' ').unwrap()
+        })
+        .collect();
+    assert!(
+        starts.len() >= 3 && starts.windows(2).all(|w| w[0] == w[1]),
+        "{out}"
+    );
+    let shown = wiprig(&["presets", "show", "paper-b"]);
+    assert_eq!(shown.status.code(), Some(0));
+    let dir = common::TempDir::new("presets-show");
+    let path = dir.0.join("mine.json");
+    std::fs::write(&path, &shown.stdout).unwrap();
+    let run = wiprig(&["run", path.to_str().unwrap(), "--link", "in-process"]);
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    let bad = wiprig(&["presets", "show", "paper-z"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(
+        text(&bad.stderr).contains("paper-b"),
+        "names the known ones"
+    );
+}
+
+#[test]
+fn the_table_is_on_stdout_and_junit_times_are_wall_times() {
+    let dir = common::TempDir::new("cli-junit");
+    let junit = dir.0.join("run.xml");
+    let out = wiprig(&[
+        "run",
+        "paper-b",
+        "--link",
+        "in-process",
+        "--junit",
+        junit.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let table = text(&out.stdout);
+    assert!(
+        table.starts_with("scenario") && table.contains("hfmc-on"),
+        "{table}"
+    );
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    // hfmc-on simulates 60 s; lockstep takes well under that.
+    let case = xml
+        .lines()
+        .find(|l| l.contains("paper-b.hfmc-on") && l.contains("name=\"run\""))
+        .unwrap();
+    let time: f64 = case
+        .split("time=\"")
+        .nth(1)
+        .unwrap()
+        .split('"')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(time > 0.0 && time < 60.0, "{case}");
+    assert!(
+        case.contains("<property name=\"sim_duration_s\" value=\"60\"/>"),
+        "{case}"
+    );
+    // With the JSON on stdout, the table moves to stderr.
+    let out = wiprig(&["run", "paper-b", "--link", "in-process", "--json", "-"]);
+    serde_json::from_slice::<serde_json::Value>(&out.stdout).expect("stdout is the JSON alone");
+    assert!(text(&out.stderr).contains("hfmc-on"));
+}
+
+#[test]
+fn a_link_error_is_said_once_with_the_command_that_fixes_it() {
+    let out = wiprig_with(
+        &["run", "firmware-compare"],
+        &[("WIPRIG_FIRMWARE_C", "/nonexistent/wiprig-fw-c")],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let all = text(&out.stdout) + &text(&out.stderr);
+    assert_eq!(all.matches("No such file or directory").count(), 1, "{all}");
+    assert!(all.contains("make -C firmware/c"), "{all}");
+}
+
+#[test]
+fn a_json_syntax_error_names_its_place_without_a_question_mark() {
+    let dir = common::TempDir::new("cli-syntax");
+    let path = dir.0.join("c.json");
+    std::fs::write(&path, r#"{"name": "c", "scenarios": [{"name": "a",}]}"#).unwrap();
+    let out = wiprig(&["run", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("scenarios[0]: not valid JSON") && !err.contains(".?"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_binary_is_the_firmware_the_pty_link_starts() {
+    // No firmware binary anywhere it could be found: the pty link runs `wiprig firmware`.
+    let out = wiprig_with(
+        &["run", "paper-b", "--link", "pty", "--json", "-"],
+        &[("PATH", "/nonexistent")],
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        v["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|r| r["firmware"]["name"] == "wiprig-rs")
+    );
+    let help = text(&wiprig(&["firmware", "--help"]).stdout);
+    assert!(help.contains("--port"), "{help}");
+}
