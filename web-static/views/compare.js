@@ -282,8 +282,8 @@ export async function compareView(root, _params, ctx) {
       ctx.onCleanup(() => p.destroy());
     };
     mk("compare-theta", "Pitch θ: A vs B", "pitch [rad]", "theta", "pitch θ [rad]", [
-      { label: `+${num(limits.tiltDeg, 3)}° bound [rad]`, value: limits.tiltRad },
-      { label: `−${num(limits.tiltDeg, 3)}° bound [rad]`, value: -limits.tiltRad },
+      { label: `tilt bound +${num(limits.tiltRad, 3)} [rad] (+${num(limits.tiltDeg, 3)}°)`, value: limits.tiltRad },
+      { label: `tilt bound −${num(limits.tiltRad, 3)} [rad] (−${num(limits.tiltDeg, 3)}°)`, value: -limits.tiltRad },
     ]);
     mk("compare-phi", "Wheel angle φ: A vs B", "wheel angle [rad]", "phi", "wheel angle φ [rad]");
     mk("compare-td", "Estimated disturbance torque T̂_d: A vs B", "torque [N·m]", "td_hat", "torque estimate T̂_d [N·m]");
