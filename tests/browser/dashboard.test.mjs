@@ -492,11 +492,10 @@ test("cancel a running campaign from the list", async () => {
 });
 
 test("keyboard: links and buttons are reachable with Tab and show a focus outline", async () => {
-  // A fresh load, so Tab starts at the top of the page rather than where the last test left
-  // the focus (a hash change keeps it); enough presses to get past a long campaign list.
+  // From the top of the page (the skip link), not from where the last test left the focus: a
+  // hash change keeps it, and a long campaign list would eat the presses.
   await open("#/");
-  await page.reload();
-  await page.waitForFunction(() => window.wiprig && window.wiprig.ready === "/", null, { timeout: 30000 });
+  await page.focus("a.skip");
   const seen = [];
   for (let i = 0; i < 40; i++) {
     await page.keyboard.press("Tab");
