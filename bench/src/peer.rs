@@ -52,9 +52,11 @@ fn venv_python(opts: &Options, dir: &Path) -> anyhow::Result<PathBuf> {
         "bench: creating the peer's virtualenv in {} (python3 -m venv; pip install -r requirements.txt from PyPI)",
         venv.display()
     );
+    // Both tools' output goes to stderr: stdout is the report's (`--json -` must parse).
     let status = Command::new("python3")
         .args(["-m", "venv"])
         .arg(&venv)
+        .stdout(Stdio::from(std::io::stderr()))
         .status()
         .context("running python3 -m venv")?;
     anyhow::ensure!(status.success(), "python3 -m venv failed ({status})");
@@ -64,7 +66,8 @@ fn venv_python(opts: &Options, dir: &Path) -> anyhow::Result<PathBuf> {
     if !opts.verbose {
         pip.arg("--quiet");
     }
-    let status = pip.status().context("running pip install")?;
+    let status =
+        (pip.stdout(Stdio::from(std::io::stderr())).status()).context("running pip install")?;
     anyhow::ensure!(
         status.success(),
         "pip install -r requirements.txt failed ({status})"
