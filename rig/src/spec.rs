@@ -226,7 +226,7 @@ pub struct ScenarioSpec {
     #[serde(default = "one")]
     pub push_scale: f64,
     /// Which firmware build this scenario tests (overrides the campaign's): one of
-    /// [`FIRMWARES`]; a campaign naming both compares them.
+    /// [`FIRMWARES`]; a campaign naming several compares them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub firmware: Option<String>,
     /// Tags a rig must have to run this scenario, on top of the campaign's.
@@ -235,9 +235,11 @@ pub struct ScenarioSpec {
 }
 
 /// Firmware builds the rig can launch: `rust` (the `wiprig-firmware` binary, or the same code
-/// in-process on the simulated links) and `c` (the fixed-point C build, `firmware/c/`, a
-/// process on the `pty` link exactly as the TMS320 sits on a UART).
-pub const FIRMWARES: [&str; 2] = ["rust", "c"];
+/// in-process on the simulated links), `c` (the fixed-point C build, `firmware/c/`, a
+/// process on the `pty` link exactly as the TMS320 sits on a UART) and `mcu` (the Rust
+/// build's no_std core as a bare-metal Cortex-M3 image, `firmware/mcu/`, under QEMU with its
+/// UART on the `pty` link).
+pub const FIRMWARES: [&str; 3] = ["rust", "c", "mcu"];
 
 fn one() -> f64 {
     1.0

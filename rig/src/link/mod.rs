@@ -10,6 +10,7 @@ mod devices;
 mod in_process;
 mod noise;
 mod pty;
+mod qemu;
 mod wire;
 
 pub use devices::SerialDevices;

@@ -1,7 +1,7 @@
 //! Byte-stream links through tokio-serial: `serial:PATH@BAUD` opens a real device (the TMS320
 //! board behind a USB-UART); `pty` creates a pseudo-terminal pair, spawns a firmware process on
-//! its device path and talks to it exactly as to a board. Both run the same code: that is the
-//! point of testing over a PTY.
+//! its device path (or QEMU with the MCU image's UART on it, `super::qemu`) and talks to it
+//! exactly as to a board. Both run the same code: that is the point of testing over a PTY.
 //!
 //! The rig's loops are synchronous (the real-time one on its own OS thread), so each link owns a
 //! small current-thread tokio runtime and blocks on it per operation.
@@ -188,13 +188,28 @@ pub struct FirmwareCommand {
 }
 
 impl FirmwareCommand {
-    /// A firmware build by its spec name (`rust` or `c`, see `spec::FIRMWARES`).
+    /// A firmware build by its spec name (`rust`, `c` or `mcu`, see `spec::FIRMWARES`).
     pub fn named(name: &str) -> Option<Self> {
         match name {
             "rust" => Some(Self::rust_firmware()),
             "c" => Some(Self::c_firmware()),
+            "mcu" => Some(Self::mcu_firmware()),
             _ => None,
         }
+    }
+
+    /// The bare-metal Cortex-M3 image of the Rust firmware (`firmware/mcu/`) under
+    /// `qemu-system-arm` (from `PATH`): the image is `$WIPRIG_FIRMWARE_MCU`, else `wiprig-mcu`
+    /// next to the running executable, else `firmware/mcu/target/thumbv7m-none-eabi/release/`
+    /// of the source tree the executable was built in (where `cargo build --release` in
+    /// firmware/mcu puts it). A missing image is reported when the link starts.
+    pub fn mcu_firmware() -> Self {
+        let image = Self::find(
+            "WIPRIG_FIRMWARE_MCU",
+            super::qemu::IMAGE,
+            &[super::qemu::IMAGE_DIR],
+        );
+        super::qemu::command(image.program)
     }
 
     /// The Rust firmware: `$WIPRIG_FIRMWARE`; else this very executable, when it declared it
@@ -321,9 +336,34 @@ impl PtyLink {
         let path = slave
             .name()
             .ok_or_else(|| LinkError::Open("the PTY has no device path".into()))?;
+        let child = if super::qemu::is_qemu(firmware) {
+            super::qemu::spawn(firmware, &path)?
+        } else {
+            Self::spawn_process(firmware, &path)?
+        };
+        drop(slave);
+        Ok(Self {
+            stream: StreamLink {
+                runtime,
+                port: master,
+                decoder: Decoder::new(),
+                pending: VecDeque::new(),
+                noise: LineNoise::default(),
+            },
+            child,
+        })
+    }
+
+    /// The process id of the DUT this link started (the firmware process, or QEMU).
+    pub fn dut_pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Starts a firmware process on `path` and waits until it says it has the port open.
+    fn spawn_process(firmware: &FirmwareCommand, path: &str) -> Result<Child, LinkError> {
         let mut child = Command::new(&firmware.program)
             .args(&firmware.args)
-            .args(["--port", &path])
+            .args(["--port", path])
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -357,17 +397,7 @@ impl PtyLink {
                 )));
             }
         }
-        drop(slave);
-        Ok(Self {
-            stream: StreamLink {
-                runtime,
-                port: master,
-                decoder: Decoder::new(),
-                pending: VecDeque::new(),
-                noise: LineNoise::default(),
-            },
-            child,
-        })
+        Ok(child)
     }
 }
 
@@ -388,7 +418,8 @@ impl Link for PtyLink {
     /// of the HTTP side and the kernel's own threads instead of waiting for a time slice (on the
     /// real board the DSP answers from an interrupt). It blocks between frames, so it cannot
     /// starve the CPU it shares. Both firmware builds run their loop on the main thread, the
-    /// one the pid names.
+    /// one the pid names. (QEMU runs its guest on a thread of its own, which this leaves
+    /// alone: the MCU build is for lockstep runs, where its clock is the host's anyway.)
     fn raise_dut_priority(&mut self, cpu: Option<usize>) -> Option<bool> {
         let pid = libc::pid_t::try_from(self.child.id()).ok()?;
         let priority = super::super::os::RT_PRIORITY - 1;

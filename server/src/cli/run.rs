@@ -35,9 +35,9 @@ pub struct RunArgs {
     /// Override the link: in-process, wire, pty, serial:PATH[@BAUD].
     #[arg(long)]
     link: Option<LinkKind>,
-    /// Test this firmware build in every scenario (`rust`, or `c`: the fixed-point C build,
-    /// on the pty link).
-    #[arg(long, value_parser = ["rust", "c"])]
+    /// Test this firmware build in every scenario (`rust`; `c`: the fixed-point C build, or
+    /// `mcu`: the bare-metal Cortex-M3 image under QEMU, both on the pty link).
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::rig::spec::FIRMWARES))]
     firmware: Option<String>,
     /// Override the timing mode.
     #[arg(long, value_parser = ["lockstep", "realtime"])]

@@ -1,0 +1,6 @@
+/* LM3S6965: 256 KiB flash at 0, 64 KiB SRAM at 0x20000000 (QEMU's lm3s6965evb maps the same). */
+MEMORY
+{
+  FLASH : ORIGIN = 0x00000000, LENGTH = 256K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 64K
+}
