@@ -179,3 +179,16 @@ fn the_binary_is_the_firmware_the_pty_link_starts() {
     let help = text(&wiprig(&["firmware", "--help"]).stdout);
     assert!(help.contains("--port"), "{help}");
 }
+
+#[test]
+fn design_reports_the_delay_margin_checked_by_simulation() {
+    let out = wiprig(&["design", "--rate-hz", "1000"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let m = &v["delay_margin"];
+    let periods = m["periods"].as_f64().expect("a finite margin");
+    assert!(periods > 1.0, "{m}");
+    assert!((m["seconds"].as_f64().unwrap() - periods * 1e-3).abs() < 1e-12);
+    assert_eq!(m["check"]["inside"]["settles"], true, "{m}");
+    assert_eq!(m["check"]["outside"]["settles"], false, "{m}");
+}

@@ -15,6 +15,7 @@
 
 pub mod care;
 pub mod dare;
+pub mod delay;
 pub mod discretize;
 pub mod evaluate;
 pub mod header;

@@ -68,8 +68,35 @@ pub fn run(args: &DesignArgs) -> anyhow::Result<()> {
     }
     let design = design(&params, &spec).context("design refused")?;
     match args.emit {
-        Emit::Json => super::emit(&(design.to_json() + "\n"))?,
+        Emit::Json => {
+            let mut json: serde_json::Value = serde_json::from_str(&design.to_json())?;
+            json["delay_margin"] = delay_margin(&design)?;
+            super::emit(&(serde_json::to_string_pretty(&json)? + "\n"))?
+        }
         Emit::CHeader => super::emit(&c_header(&design))?,
     }
     Ok(())
+}
+
+/// The loop's delay margin with the discrete gain (how many periods late the command may take
+/// effect and the loop still settle), and its check by simulation half a period either side.
+fn delay_margin(design: &wiprig_firmware::design::Design) -> anyhow::Result<serde_json::Value> {
+    use wiprig_firmware::design::delay;
+    let t = design.discrete.t;
+    let m = delay::delay_margin(&design.model, t, &design.k_d, 200.0)?;
+    let mut out = serde_json::to_value(m)?;
+    if let Some(p) = m.periods {
+        // 20 s of the continuous model, the command applied late: the response's growth from
+        // the run's second tenth to its last (below 1 settles, above diverges).
+        let periods = (20.0 / t) as usize;
+        let check = |tau: f64| {
+            let growth = delay::simulate(&design.model, t, &design.k_d, tau, periods);
+            serde_json::json!({"delay_periods": tau, "growth": growth, "settles": growth < 1.0})
+        };
+        out["check"] = serde_json::json!({
+            "inside": check((p - 0.5).max(0.0)),
+            "outside": check(p + 0.5),
+        });
+    }
+    Ok(out)
 }

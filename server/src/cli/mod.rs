@@ -44,7 +44,8 @@ enum Command {
     Model(model::ModelArgs),
     /// Simulate the open-loop plant (truth trajectory) for model validation.
     Simulate(simulate::SimulateArgs),
-    /// Design the controller (LQR, discrete LQR, observer) and print gains as JSON or a C header.
+    /// Design the controller (LQR, discrete LQR, observer) and print gains as JSON (with the
+    /// loop's delay margin) or a C header.
     Design(design::DesignArgs),
     /// Run a campaign file or a preset on the rig and judge it (exit 0 pass, 1 fail, 2 error,
     /// 3 invalid: the rig broke its timing budget).
