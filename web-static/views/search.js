@@ -41,6 +41,7 @@ export function searchPanel(c, msg, ctx) {
   let drawnMap = null;
   ctx.onCleanup(() => drawnMap && drawnMap.destroy());
   let lastKey = "";
+  let lastCases = "";
 
   function update(campaign, search, runs) {
     const s = search || {};
@@ -68,7 +69,12 @@ export function searchPanel(c, msg, ctx) {
     }
     plot.set(series);
     if (env) drawEnvelope(s, runs);
-    drawCases(campaign, s);
+    // The cases (and their half-filled "Replay on…" forms) are redrawn only when they change.
+    const casesKey = JSON.stringify([s.worst, s.minimal]);
+    if (casesKey !== lastCases) {
+      lastCases = casesKey;
+      drawCases(campaign, s);
+    }
   }
 
   function drawEnvelope(s, runs) {
