@@ -32,13 +32,6 @@ fn build_c_firmware() {
     );
 }
 
-fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
-}
-
 #[test]
 fn the_c_firmware_passes_paper_b_like_the_rust_one_within_quantization() {
     build_c_firmware();
@@ -84,10 +77,10 @@ fn the_c_firmware_passes_paper_b_like_the_rust_one_within_quantization() {
     // Sample by sample, same sensor noise stream (same seed): the estimates track each other.
     let ch = |r: &CollectedRun, n: &str| r.series.channel(n).unwrap().to_vec();
     assert_eq!(rust.series.len(), c.series.len());
-    let fd = max_abs_diff(&ch(&rust, "fd_hat"), &ch(&c, "fd_hat"));
-    let theta_hat = max_abs_diff(&ch(&rust, "theta_hat"), &ch(&c, "theta_hat"));
-    let theta = max_abs_diff(&ch(&rust, "theta"), &ch(&c, "theta"));
-    let voltage = max_abs_diff(&ch(&rust, "voltage"), &ch(&c, "voltage"));
+    let fd = common::max_abs_diff(&ch(&rust, "fd_hat"), &ch(&c, "fd_hat"));
+    let theta_hat = common::max_abs_diff(&ch(&rust, "theta_hat"), &ch(&c, "theta_hat"));
+    let theta = common::max_abs_diff(&ch(&rust, "theta"), &ch(&c, "theta"));
+    let voltage = common::max_abs_diff(&ch(&rust, "voltage"), &ch(&c, "voltage"));
     println!(
         "max |c - rust| per sample: fd_hat {fd:.3} N, theta_hat {theta_hat:.2e} rad, theta {theta:.2e} rad, voltage {voltage:.3} V"
     );

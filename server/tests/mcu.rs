@@ -14,6 +14,8 @@
 //!
 //! QEMU must be installed, and the test fails without it: `.ci/run` installs it.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -93,13 +95,6 @@ fn paper_b(firmware: &str) -> CampaignSpec {
     spec
 }
 
-fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
-}
-
 #[test]
 fn paper_b_on_the_mcu_gives_the_host_builds_verdicts_sample_for_sample() {
     mcu_command();
@@ -134,7 +129,7 @@ fn paper_b_on_the_mcu_gives_the_host_builds_verdicts_sample_for_sample() {
         assert_eq!(rust.series.len(), mcu.series.len(), "{name}");
         let mut worst = Vec::new();
         for ch in CHANNELS {
-            let d = max_abs_diff(
+            let d = common::max_abs_diff(
                 rust.series.channel(ch).unwrap(),
                 mcu.series.channel(ch).unwrap(),
             );

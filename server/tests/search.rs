@@ -3,6 +3,8 @@
 //! each envelope boundary is bracketed the same way by a plain sweep; and the same seed gives
 //! the same search.
 
+mod common;
+
 use std::process::Command;
 use wiprig_server::rig::campaign::run_all;
 use wiprig_server::rig::link::SerialDevices;
@@ -46,17 +48,7 @@ fn search_to_file(name: &str, text: &str) -> std::path::PathBuf {
     let path =
         std::env::temp_dir().join(format!("wiprig-search-{}-{name}.json", std::process::id()));
     let report = path.with_extension("report.json");
-    std::fs::write(&path, text).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-        .args(["search", path.to_str().unwrap(), "--workers", "2", "--json"])
-        .arg(&report)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::wiprig_search(text, &path, &report);
     report
 }
 

@@ -11,7 +11,6 @@ use common::postgres::PgCluster;
 use common::{Server, TempDir, create, temp_config};
 use serde_json::{Value, json};
 use std::path::Path;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 const TOLERANCE: f64 = 0.004;
@@ -50,19 +49,8 @@ fn server(db: &Path, name: &str) -> Server {
 /// `wiprig search` on the same spec, in process, two runs at once.
 fn cli_report(spec: &Value, name: &str) -> Value {
     let dir = TempDir::new(name);
-    let path = dir.0.join("search.json");
     let report = dir.0.join("report.json");
-    std::fs::write(&path, spec.to_string()).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_wiprig"))
-        .args(["search", path.to_str().unwrap(), "--workers", "2", "--json"])
-        .arg(&report)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::wiprig_search(&spec.to_string(), &dir.0.join("search.json"), &report);
     serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap()
 }
 

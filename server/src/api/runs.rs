@@ -15,6 +15,16 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 
+/// The run a path names: 400 for an id that is not a number, 404 for an unknown one.
+async fn run_by_id(state: &AppState, id: &str) -> Result<crate::store::RunRow, ApiError> {
+    let id = run_id(id)?;
+    state
+        .store
+        .get_run(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("run", id))
+}
+
 /// The run a path names: 400 for an id that is not a number.
 pub(super) fn run_id(id: &str) -> Result<RunId, ApiError> {
     id.parse()
@@ -29,12 +39,8 @@ pub(super) async fn get_one(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
-    let id = run_id(&id)?;
-    let run = state
-        .store
-        .get_run(id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("run", id))?;
+    let run = run_by_id(&state, &id).await?;
+    let id = run.id;
     let verdicts = state.store.run_verdicts(id).await?;
     Ok(Json(json!({"run": run, "criteria": verdicts})))
 }
@@ -315,12 +321,8 @@ pub(super) async fn series_mcap(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let id = run_id(&id)?;
-    let run = state
-        .store
-        .get_run(id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("run", id))?;
+    let run = run_by_id(&state, &id).await?;
+    let id = run.id;
     let body = super::runs_mcap::stream(state, run).await?;
     // MCAP has no registered media type: a download of bytes, named for the run.
     let disposition = format!("attachment; filename=\"run-{id}.mcap\"");

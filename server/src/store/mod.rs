@@ -160,14 +160,7 @@ impl Store {
             .bind(campaign.seed as i64)
             .fetch_one(&mut *tx)
             .await?;
-            let mut ids = Vec::with_capacity(runs.len());
-            for run in runs {
-                let run = NewRun {
-                    campaign_id: id,
-                    ..*run
-                };
-                ids.push(insert_run!(dialect, &mut tx, &run)?);
-            }
+            let ids = insert_runs!(dialect, &mut tx, id, runs);
             tx.commit().await?;
             Ok((id, ids))
         })
@@ -546,6 +539,24 @@ macro_rules! insert_run {
     };
 }
 use insert_run;
+
+/// Inserts `$runs` (planned runs) as runs of campaign `$campaign` in `$tx` (see
+/// [`insert_run!`]); their ids, in order, or the first error (`?`, in the caller).
+macro_rules! insert_runs {
+    ($dialect:expr, $tx:expr, $campaign:expr, $runs:expr) => {{
+        let runs: &[NewRun<'_>] = $runs;
+        let mut ids = Vec::with_capacity(runs.len());
+        for run in runs {
+            let run = NewRun {
+                campaign_id: $campaign,
+                ..*run
+            };
+            ids.push(insert_run!($dialect, $tx, &run)?);
+        }
+        ids
+    }};
+}
+use insert_runs;
 
 // After `insert_run!`, which it uses (a macro is in scope only below its definition).
 mod search;

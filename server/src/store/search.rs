@@ -241,14 +241,7 @@ impl Store {
                     format!("search {id} is cancelled, over, or driven by another server"),
                 ));
             }
-            let mut ids = Vec::with_capacity(runs.len());
-            for run in runs {
-                let run = NewRun {
-                    campaign_id: id,
-                    ..*run
-                };
-                ids.push(insert_run!(dialect, &mut tx, &run)?);
-            }
+            let ids = insert_runs!(dialect, &mut tx, id, runs);
             tx.commit().await?;
             Ok(ids)
         })

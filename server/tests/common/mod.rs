@@ -411,3 +411,27 @@ pub fn outcome(server: &Server, done: &serde_json::Value) -> Vec<serde_json::Val
         })
         .collect()
 }
+
+/// `wiprig search SPEC --workers 2 --json REPORT` on the campaign `text` (written to `spec`),
+/// two runs at once; asserts that it ran.
+pub fn wiprig_search(text: &str, spec: &std::path::Path, report: &std::path::Path) {
+    std::fs::write(spec, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_wiprig"))
+        .args(["search", spec.to_str().unwrap(), "--workers", "2", "--json"])
+        .arg(report)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The largest |a[i] - b[i]| of two series.
+pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
