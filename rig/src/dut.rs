@@ -1,22 +1,55 @@
 //! The rig's side of the DUT session (protocol SPEC sections 9-10): the frame counter every
 //! sent frame takes its sequence number from, the handshake and the controller settings.
 
+use super::line::{LineClock, wire_octets};
 use super::link::{Link, LinkError};
 use super::result::{FirmwareIdentity, RigError};
 use std::time::Duration;
-use wiprig_protocol::{Frame, Hello, HelloStatus, Message, PROTOCOL_VERSION, timing};
+use wiprig_protocol::{
+    ActuatorFrame, Frame, Hello, HelloStatus, Message, PROTOCOL_VERSION, timing,
+};
 
 /// A rig-side frame counter: the header seq of everything the rig sends.
 pub(crate) struct Tx<'a> {
     pub(crate) link: &'a mut dyn Link,
     pub(crate) seq: u32,
+    /// The emulated line a lockstep run keeps the clock of (`None`: frames arrive at once).
+    pub(crate) line: Option<LineClock>,
+    /// The rig's simulated time (s) frames are sent at, with a line.
+    pub(crate) now_s: f64,
+    /// With a line: when the last frame sent was in at the DUT (s).
+    pub(crate) delivered_s: f64,
 }
 
-impl Tx<'_> {
+impl<'a> Tx<'a> {
+    pub(crate) fn new(link: &'a mut dyn Link, line: Option<LineClock>) -> Self {
+        Self {
+            link,
+            seq: 0,
+            line,
+            now_s: 0.0,
+            delivered_s: 0.0,
+        }
+    }
+
     pub(crate) fn send(&mut self, message: Message) -> Result<u32, LinkError> {
         self.seq = self.seq.wrapping_add(1);
-        self.link.send(&Frame::new(self.seq, message))?;
+        let frame = Frame::new(self.seq, message);
+        if let Some(line) = &mut self.line {
+            // The DUT (on the rig's clock) gets the frame when its last octet is in.
+            self.delivered_s = line.to_dut(self.now_s, wire_octets(&frame));
+            self.link
+                .set_time_us((self.delivered_s * 1e6).round() as u64);
+        }
+        self.link.send(&frame)?;
         Ok(self.seq)
+    }
+
+    /// With a line: when the reply `a` to the last frame sent is in at the rig (s).
+    pub(crate) fn reply_arrival_s(&mut self, seq: u32, a: ActuatorFrame) -> Option<f64> {
+        let line = self.line.as_mut()?;
+        let octets = wire_octets(&Frame::new(seq, Message::ActuatorFrame(a)));
+        Some(line.to_rig(self.delivered_s, octets))
     }
 }
 

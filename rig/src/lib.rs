@@ -27,6 +27,7 @@ pub mod faults;
 pub mod gate;
 pub mod host;
 mod isolation;
+pub mod line;
 pub mod link;
 pub mod lockstep;
 pub mod metrics;

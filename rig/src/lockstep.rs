@@ -6,10 +6,12 @@
 pub use super::result::{FirmwareIdentity, RealtimeSetup, RigError, RunEnd, RunResult, RunVerdict};
 
 use super::emulation::MAX_CALIBRATION_S;
+use super::line::{LineStats, period_of_arrival};
 use super::link::{Link, LinkError};
 use super::period::{ClockReport, RunLoop, Sent};
 use super::sink::RunSink;
 use super::spec::CampaignSpec;
+use std::collections::VecDeque;
 use std::time::Duration;
 use wiprig_protocol::{ActuatorFrame, Command, Message, StatusFlags};
 
@@ -29,6 +31,11 @@ pub fn run(
 ) -> Result<RunResult, RigError> {
     let mut run = RunLoop::start(spec, index, link, sink)?;
     let period_us = 1e6 / f64::from(spec.timing.rate_hz);
+    let period_s = 1.0 / f64::from(spec.timing.rate_hz);
+    // With an emulated line, the commands on their way (see `crate::line`).
+    let mut in_flight = spec
+        .line_of(index)
+        .map(|line| InFlight::new(line, spec.timing.rate_hz));
     let reply_timeout = Duration::from_millis(u64::from(spec.timing.reply_timeout_ms));
     let (mut started, mut start_retried) = (false, false);
     let mut calibration_samples = 0usize;
@@ -43,7 +50,14 @@ pub fn run(
             end = stopped;
             break;
         }
+        // This period's index on the rig's clock: the commands in flight that are in by its
+        // start are applied to it.
+        let period = ticks;
+        if let Some(f) = &mut in_flight {
+            f.apply_due(period, &mut run.held);
+        }
         let rig_time_us = (ticks as f64 * period_us).round() as u64;
+        run.tx.now_s = ticks as f64 * period_s;
         run.tx.link.set_time_us(rig_time_us);
         let waiting = std::time::Instant::now();
         let sent = run.send_sensor_frame(t, rig_time_us);
@@ -114,14 +128,61 @@ pub fn run(
                 }
                 continue;
             }
-            run.held = a;
+            match (&mut in_flight, run.tx.reply_arrival_s(run.tx.seq, a)) {
+                (Some(f), Some(arrival_s)) => f.push(period, period_s, arrival_s, a),
+                _ => run.held = a,
+            }
+            if let Some(f) = &mut in_flight {
+                // In within this very period (a fast line): applied to it, as with no line.
+                f.apply_due(period, &mut run.held);
+            }
         } else {
             // Lost: the previous command stays applied for this period.
             run.timing.frames_lost += 1;
         }
         run.advance()?;
     }
+    run.timing.line = in_flight.map(|f| f.stats.report());
     Ok(run.finish(end, ClockReport::default()))
+}
+
+/// Commands crossing an emulated line in lockstep: each is applied from the period its last
+/// octet comes in during (`crate::line::period_of_arrival`), the newest due one winning (a
+/// zero-order hold, as the real-time loop applies the newest command it holds).
+struct InFlight {
+    /// (first period it applies to, the command), in arrival order.
+    pending: VecDeque<(u64, ActuatorFrame)>,
+    stats: LineStats,
+}
+
+impl InFlight {
+    fn new(line: crate::line::LineSpec, rate_hz: u32) -> Self {
+        Self {
+            pending: VecDeque::with_capacity(8),
+            stats: LineStats::new(line, rate_hz),
+        }
+    }
+
+    /// The reply to the frame sent at the start of `period`, in at `arrival_s`.
+    fn push(&mut self, period: u64, period_s: f64, arrival_s: f64, a: ActuatorFrame) {
+        let applies = period_of_arrival(arrival_s, period_s);
+        let sent_s = period as f64 * period_s;
+        self.stats.book(
+            (arrival_s - sent_s) / period_s,
+            Some(applies.saturating_sub(period) as f64),
+        );
+        self.pending.push_back((applies, a));
+    }
+
+    /// Holds the newest command that is in by the start of `period`.
+    fn apply_due(&mut self, period: u64, held: &mut ActuatorFrame) {
+        while let Some(&(applies, a)) = self.pending.front()
+            && applies <= period
+        {
+            *held = a;
+            self.pending.pop_front();
+        }
+    }
 }
 
 /// Waits for the `ActuatorFrame` echoing `seq`. Others are counted (late or duplicate replies)

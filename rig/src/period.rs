@@ -8,6 +8,7 @@ use super::budget::BudgetReport;
 use super::dut::Tx;
 use super::emulation::Emulation;
 use super::host::HostFacts;
+use super::line::LineClock;
 use super::link::{Link, LinkError};
 use super::metrics::TimingMetrics;
 use super::recorder::{Outcome, Recorder};
@@ -15,7 +16,7 @@ use super::result::{
     FirmwareIdentity, RealtimeSetup, RigError, RunEnd, RunResult, record_dut_report,
 };
 use super::sink::RunSink;
-use super::spec::CampaignSpec;
+use super::spec::{CampaignSpec, TimingMode};
 use wiprig_protocol::{ActuatorFrame, Command, Message};
 
 /// What became of a period's sensor frame.
@@ -62,7 +63,11 @@ impl<'a, 'l, 's> RunLoop<'a, 'l, 's> {
     ) -> Result<Self, RigError> {
         let emulation = Emulation::new(spec, index)?;
         let rec = Recorder::new(&emulation, sink);
-        let mut tx = Tx { link, seq: 0 };
+        // Lockstep keeps an emulated line's clock itself; in real time the link paces it.
+        let line = (spec.timing.mode == TimingMode::Lockstep)
+            .then(|| spec.line_of(index).map(LineClock::new))
+            .flatten();
+        let mut tx = Tx::new(link, line);
         let firmware = emulation.start_dut(spec, &mut tx)?;
         Ok(Self {
             spec,

@@ -3,7 +3,7 @@
 use super::spec::CampaignSpec;
 
 /// Names and one-line descriptions of the presets.
-pub const PRESETS: [(&str, &str); 3] = [
+pub const PRESETS: [(&str, &str); 4] = [
     (
         "paper-a",
         "static force staircase: 0.5 kg weights every 6.5 s at d, HFMC off (paper Figs. 8-9)",
@@ -16,6 +16,10 @@ pub const PRESETS: [(&str, &str); 3] = [
         "firmware-compare",
         "paper-b's HFMC-on push against the Rust and the fixed-point C firmware, both processes on the pty link",
     ),
+    (
+        "paper-b-uart",
+        "paper-b's HFMC-on push with the loop direct and over a UART at 446429 baud (the F2808's), so compare shows what the line's delay costs",
+    ),
 ];
 
 /// The preset's campaign spec as JSON text (what `wiprig run paper-b` runs).
@@ -24,6 +28,7 @@ pub fn preset_json(name: &str) -> Option<&'static str> {
         "paper-a" => Some(PAPER_A),
         "paper-b" => Some(PAPER_B),
         "firmware-compare" => Some(FIRMWARE_COMPARE),
+        "paper-b-uart" => Some(PAPER_B_UART),
         _ => None,
     }
 }
@@ -111,6 +116,43 @@ const FIRMWARE_COMPARE: &str = r#"{
       "name": "c",
       "firmware": "c",
       "duration_s": 60.0,
+      "disturbance": {"segments": [{"type": "half_sine", "start_s": 1.0, "duration_s": 1.0, "peak_n": 50.0}]},
+      "criteria": [
+        {"metric": "tilt_bound_held", "op": "==", "limit": 1},
+        {"metric": "max_tilt_rad", "op": "<=", "limit": 0.35},
+        {"metric": "final_phi_rad", "op": "<=", "limit": -5.0},
+        {"metric": "final_phi_rad", "op": ">=", "limit": -15.0}
+      ]
+    }
+  ]
+}"#;
+
+/// paper-b's HFMC-on push twice: with the rig's loop as direct as the DSP's own sensors, and
+/// over the UART a board sits on, at the 446429 baud a 100 MHz F2808 makes (100 MHz / 14 /
+/// 16), with 150 us for the DSP's control step. The line makes the round trip 1.4 periods at
+/// 1 kHz; the loop's delay margin (`wiprig design`) is far above that, so both hold and the
+/// compare shows the cost in tilt, estimate error and travel.
+const PAPER_B_UART: &str = r#"{
+  "name": "paper-b-uart",
+  "description": "paper-b's HFMC-on push (50 N, 1 s half-sine at d), direct and over a 446429-baud UART with 150 us of DSP compute: what the line's delay costs.",
+  "seed": 2,
+  "controller": {"hfmc": true, "h": -0.4, "dead_zone_n": [5.0, 15.0]},
+  "scenarios": [
+    {
+      "name": "direct",
+      "duration_s": 60.0,
+      "disturbance": {"segments": [{"type": "half_sine", "start_s": 1.0, "duration_s": 1.0, "peak_n": 50.0}]},
+      "criteria": [
+        {"metric": "tilt_bound_held", "op": "==", "limit": 1},
+        {"metric": "max_tilt_rad", "op": "<=", "limit": 0.35},
+        {"metric": "final_phi_rad", "op": "<=", "limit": -5.0},
+        {"metric": "final_phi_rad", "op": ">=", "limit": -15.0}
+      ]
+    },
+    {
+      "name": "uart-446429",
+      "duration_s": 60.0,
+      "line": {"baud": 446429, "dut_compute_us": 150},
       "disturbance": {"segments": [{"type": "half_sine", "start_s": 1.0, "duration_s": 1.0, "peak_n": 50.0}]},
       "criteria": [
         {"metric": "tilt_bound_held", "op": "==", "limit": 1},

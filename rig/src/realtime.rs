@@ -111,6 +111,10 @@ pub fn run(
 
 /// Rig-side bookkeeping of replies in free-running mode.
 struct Replies {
+    /// A reply is late when its round trip exceeds this: one period more than the line allows
+    /// (`crate::line::expected_round_trip_s`), so a reply that took as long as the line makes it
+    /// is on time even when that is more than a period.
+    late_after_us: f64,
     sent_at: Vec<(u32, Instant)>,
     latest_sent: Option<u32>,
     held_seq: Option<u32>,
@@ -121,9 +125,10 @@ struct Replies {
 }
 
 impl Replies {
-    fn new() -> Self {
+    fn new(late_after_us: f64) -> Self {
         let never = (u32::MAX, Instant::now());
         Self {
+            late_after_us,
             sent_at: vec![never; SEND_RING],
             latest_sent: None,
             held_seq: None,
@@ -148,13 +153,17 @@ impl Replies {
     ) -> Option<ActuatorFrame> {
         let (sent_seq, at) = self.sent_at[seq as usize % SEND_RING];
         if sent_seq == seq {
-            self.rtt.record(now.duration_since(at).as_secs_f64() * 1e6);
+            let rtt_us = now.duration_since(at).as_secs_f64() * 1e6;
+            self.rtt.record(rtt_us);
             // Matched once: a second reply to the same frame is a duplicate.
             self.sent_at[seq as usize % SEND_RING].0 = u32::MAX;
             self.answered += 1;
             self.answered_seq = Some(seq);
-        }
-        if self.latest_sent.is_some_and(|l| seq < l) {
+            if rtt_us > self.late_after_us {
+                timing.late_replies += 1;
+            }
+        } else if self.latest_sent.is_some_and(|l| seq < l) {
+            // A duplicate, or a reply to a frame too old to be matched.
             timing.late_replies += 1;
         }
         // A late reply is still applied if it is newer than the command held (SPEC 11).
@@ -174,12 +183,29 @@ fn run_loop(
     host: HostFacts,
     sink: &mut dyn RunSink,
 ) -> Result<RunResult, RigError> {
+    // An emulated line is paced by the link from the handshake on.
+    let line = spec.line_of(index);
+    if let Some(l) = &line
+        && !link.pace(l)
+    {
+        return Err(RigError::Spec(super::error::SpecError::new(
+            "line",
+            "this link cannot pace an emulated line in real time (use the pty link)",
+        )));
+    }
     let mut run = RunLoop::start(spec, index, link, sink)?;
     let period = Duration::from_secs_f64(run.dt());
     let spin = spin_window(period);
     debug_assert_eq!(setup.spin_window_us, spin.as_micros() as u64);
     let mut jitter = LatencyHistogram::new();
-    let mut replies = Replies::new();
+    let round_trip_s = super::line::expected_round_trip_s(spec, index);
+    let mut replies = Replies::new((round_trip_s + run.dt()) * 1e6);
+    // Spin for the reply only when it can come within the spin (not over a slow line).
+    let reply_spin = if round_trip_s * 1e6 < REPLY_SPIN.as_micros() as f64 {
+        REPLY_SPIN
+    } else {
+        Duration::ZERO
+    };
     let mut started = false;
     let mut overruns = 0u64;
     let budget = TimingBudget::resolve(
@@ -284,7 +310,7 @@ fn run_loop(
         // a short while, so its arrival is timed to the microsecond (the sleep slices below
         // would round it up to ~50-100 us) and the command is held as early as possible.
         // Bounded to half the period (see `spin_window`).
-        let until = (Instant::now() + REPLY_SPIN).min(deadline + period / 2);
+        let until = (Instant::now() + reply_spin).min(deadline + period / 2);
         while replies.answered_seq != Some(seq) && Instant::now() < until {
             if let Err(e) = drain(&mut run, &mut replies, t) {
                 end = RunEnd::LinkLost {
@@ -315,6 +341,12 @@ fn run_loop(
     run.timing.set_jitter(&jitter, overruns);
     debug_assert!(overruns >= watch.overruns());
     run.timing.set_rtt(&replies.rtt);
+    run.timing.line = line.map(|l| {
+        // What the pacing was set to give each reply (the measured round trip is beside it).
+        let mut stats = super::line::LineStats::new(l, spec.timing.rate_hz);
+        stats.book_each(round_trip_s / run.dt(), replies.answered);
+        stats.report()
+    });
     let clock = ClockReport {
         realtime: Some(setup),
         budget: Some(watch.report()),

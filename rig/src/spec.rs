@@ -232,6 +232,9 @@ pub struct ScenarioSpec {
     /// Tags a rig must have to run this scenario, on top of the campaign's.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub requires: Vec<String>,
+    /// An emulated UART for this scenario (overrides the campaign's; see [`crate::line`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub line: Option<crate::line::LineSpec>,
 }
 
 /// Firmware builds the rig can launch: `rust` (the `wiprig-firmware` binary, or the same code
@@ -289,6 +292,10 @@ pub struct CampaignSpec {
     /// A worst-case search over one scenario (`wiprig search`; see [`crate::search`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub search: Option<crate::search::SearchSpec>,
+    /// An emulated UART between the rig and the DUT, for every scenario that sets none: its
+    /// serialization time and the DUT's compute delay the commands (see [`crate::line`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub line: Option<crate::line::LineSpec>,
     /// `wiprig gate`'s limits where the metrics table's tolerances are not this campaign's:
     /// `{"max_tilt_deg": {"p95_worse_by_at_most": 0.5}}` (see [`crate::gate`]).
     #[serde(default, skip_serializing_if = "crate::gate::GateSpec::is_empty")]
@@ -420,6 +427,11 @@ impl CampaignSpec {
             .unwrap_or("rust")
     }
 
+    /// The emulated line scenario `index` runs over: its own, else the campaign's.
+    pub fn line_of(&self, index: usize) -> Option<crate::line::LineSpec> {
+        self.scenarios.get(index).and_then(|s| s.line).or(self.line)
+    }
+
     /// A firmware name is known and can run on the campaign's link.
     fn validate_firmware(&self, field: &str, name: Option<&str>) -> Result<(), SpecError> {
         let Some(name) = name else { return Ok(()) };
@@ -467,6 +479,7 @@ impl CampaignSpec {
         if let Some(reason) = super::link::budget_refusal(&self.link, self.timing.rate_hz) {
             return Err(bad("link", reason));
         }
+        crate::line::validate_in(self)?;
         // The longest wait one lost reply may cost; a DUT silent for longer than the lockstep
         // loop's silence limit ends the run anyway.
         if !(1..=10_000).contains(&self.timing.reply_timeout_ms) {

@@ -153,6 +153,9 @@ pub struct TimingMetrics {
     pub late_replies: u64,
     /// `(bucket_upper_us, count)` of the jitter histogram, non-empty buckets only.
     pub jitter_histogram: Vec<(f64, u64)>,
+    /// The loop delay an emulated line gave (`crate::line`); none without a line.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub line: Option<crate::line::LineReport>,
 }
 
 impl TimingMetrics {
@@ -188,6 +191,7 @@ impl TimingMetrics {
                 "not measured: the run had no real-time deadlines (lockstep)".into()
             }
             n if n.starts_with("rtt") => "no round trip was recorded".into(),
+            n if n.starts_with("loop_delay") => "the run had no emulated line".into(),
             _ => format!("`{name}` is not a timing metric"),
         }
     }

@@ -78,6 +78,13 @@ export async function timingView(root, [id], ctx) {
   const period = 1e6 / rate;
   const samples = (run.metrics && run.metrics.samples) || null;
   const rt = run.realtime || {};
+  // An emulated UART (rig/src/line.rs): its budget, the delay it gave, and (lockstep) the
+  // whole periods after which each command was applied.
+  const lineWords = (l) => {
+    if (!l) return "none emulated";
+    const applied = l.applied_delay_max_periods == null ? "" : ` · applied ${num(l.applied_delay_mean_periods, 3)} periods after its frame (max ${num(l.applied_delay_max_periods, 3)})`;
+    return `${l.budget} · emulated loop delay mean ${num(l.transport_delay_mean_periods, 3)}, max ${num(l.transport_delay_max_periods, 3)} periods${applied}`;
+  };
   const card = (label, value, extra) => h("div", { class: "stat" }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), extra ? h("div", { class: "muted" }, extra) : null);
   const us = (v) => (v === null || v === undefined ? "—" : `${num(v, 4)} µs`);
   root.append(
@@ -86,6 +93,7 @@ export async function timingView(root, [id], ctx) {
       metaList([
         ["Mode", `${mode} at ${rate} Hz (period ${num(period)} µs)`],
         ["Link", run.link],
+        ["Line", lineWords(t.line)],
         ["Real-time setup", mode === "realtime"
           ? `SCHED_FIFO ${rt.sched_fifo ? "yes" : "no"} · memory locked ${rt.memory_locked ? "yes" : "no"} · CPU ${rt.cpu ?? "any"} · spin window ${rt.spin_window_us ?? "—"} µs${rt.dut_sched_fifo == null ? "" : ` · firmware process SCHED_FIFO ${rt.dut_sched_fifo ? "yes" : "no"}`} · ${rt.core_isolated ? "other threads kept off its core" : "core shared with the server's threads"} · idle CPUs ${rt.cpu_latency_us === 0 ? "poll (wake-up latency 0)" : rt.cpu_latency_us == null ? "may halt" : `wake within ${rt.cpu_latency_us} µs`}`
           : "—"],

@@ -9,6 +9,7 @@
 mod devices;
 mod in_process;
 mod noise;
+mod pacing;
 mod pty;
 mod qemu;
 mod wire;
@@ -74,8 +75,11 @@ pub struct LinkCapabilities {
     /// A run needs the rig to itself (one port: no other run beside it).
     pub exclusive: bool,
     pub firmware: FirmwareChoice,
-    /// The link has a line rate that must carry the loop's frames (checked at submission).
+    /// The link has a line rate that must carry the loop's frames (checked at submission). A
+    /// link with a line of its own takes no emulated `line`; the others take one in lockstep.
     pub line_budget: bool,
+    /// The link paces its octets at an emulated `line`'s rate in real time.
+    pub paces_line: bool,
     pub summary: &'static str,
 }
 
@@ -88,6 +92,7 @@ pub const LINKS: [LinkCapabilities; 4] = [
         exclusive: false,
         firmware: FirmwareChoice::BuiltIn,
         line_budget: false,
+        paces_line: false,
         summary: "the Rust firmware called directly, frames passed as values",
     },
     LinkCapabilities {
@@ -97,6 +102,7 @@ pub const LINKS: [LinkCapabilities; 4] = [
         exclusive: false,
         firmware: FirmwareChoice::BuiltIn,
         line_budget: false,
+        paces_line: false,
         summary: "the Rust firmware in-process behind the full codec (CRC, COBS)",
     },
     LinkCapabilities {
@@ -106,6 +112,7 @@ pub const LINKS: [LinkCapabilities; 4] = [
         exclusive: false,
         firmware: FirmwareChoice::Process,
         line_budget: false,
+        paces_line: true,
         summary: "a firmware process on a pseudo-terminal",
     },
     LinkCapabilities {
@@ -115,6 +122,7 @@ pub const LINKS: [LinkCapabilities; 4] = [
         exclusive: true,
         firmware: FirmwareChoice::Board,
         line_budget: true,
+        paces_line: false,
         summary: "a real UART to a board (an allowlisted device)",
     },
 ];
@@ -153,18 +161,23 @@ impl LinkKind {
 /// `None` when it can, or when the link carries no octets at a line rate.
 pub fn budget_refusal(link: &LinkKind, rate_hz: u32) -> Option<String> {
     let baud = link.baud().filter(|_| link.capabilities().line_budget)?;
-    let budget = wiprig_protocol::control_loop_budget(baud, rate_hz);
-    if budget.fits() {
+    if wiprig_protocol::control_loop_budget(baud, rate_hz).fits() {
         return None;
     }
+    Some(refusal_words(baud, rate_hz))
+}
+
+/// Why `baud` cannot carry the control loop at `rate_hz`, with the figures.
+pub(crate) fn refusal_words(baud: u32, rate_hz: u32) -> String {
+    let budget = wiprig_protocol::control_loop_budget(baud, rate_hz);
     let need = budget.tightest();
-    Some(format!(
+    format!(
         "{baud} baud cannot carry {rate_hz} Hz: {} octets per period need {} bit/s in the tightest direction, {:.0} % of the line (use >= {} baud or a lower rate)",
         need.bytes_per_cycle,
         need.required_bps,
         100.0 * need.utilisation(),
         wiprig_protocol::min_baud(rate_hz, need.bytes_per_cycle),
-    ))
+    )
 }
 
 impl std::str::FromStr for LinkKind {
@@ -247,6 +260,13 @@ pub trait Link: Send {
     /// hardware, in-process links); else whether SCHED_FIFO was granted.
     fn raise_dut_priority(&mut self, _cpu: Option<usize>) -> Option<bool> {
         None
+    }
+    /// For a real-time run with an emulated line: from now on, every octet either way takes
+    /// its time on a UART at `line`'s baud, and the DUT's replies start `line.dut_compute_us`
+    /// after its sensor frame is in at the earliest (`super::line`). Whether this link paces
+    /// (validation refuses a real-time `line` on links that do not).
+    fn pace(&mut self, _line: &crate::line::LineSpec) -> bool {
+        false
     }
 }
 

@@ -4,8 +4,10 @@
 //! exactly as to a board. Both run the same code: that is the point of testing over a PTY.
 //!
 //! The rig's loops are synchronous (the real-time one on its own OS thread), so each link owns a
-//! small current-thread tokio runtime and blocks on it per operation.
+//! small current-thread tokio runtime and blocks on it per operation. A pty link told to pace
+//! (`Link::pace`) hands its octets to `super::pacing` instead, which gives them a UART's timing.
 
+use super::pacing::Pacer;
 use super::{LineNoise, Link, LinkError, SerialDevices};
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader};
@@ -26,6 +28,8 @@ struct StreamLink {
     decoder: Decoder,
     pending: VecDeque<Frame>,
     noise: LineNoise,
+    /// Set once the link paces: from then on every octet goes through it, never the port.
+    pacer: Option<Pacer>,
 }
 
 impl StreamLink {
@@ -33,6 +37,9 @@ impl StreamLink {
         let mut wire = [0u8; MAX_FRAME_LEN];
         let n = encode_frame(frame, &mut wire)
             .map_err(|e| LinkError::Lost(format!("cannot encode a rig frame: {e}")))?;
+        if let Some(pacer) = &self.pacer {
+            return pacer.send(&wire[..n]);
+        }
         let port = &mut self.port;
         self.runtime
             .block_on(port.write_all(&wire[..n]))
@@ -44,6 +51,9 @@ impl StreamLink {
             return self.try_recv();
         }
         let deadline = Instant::now() + timeout;
+        if self.pacer.is_some() {
+            return self.recv_paced(Some(deadline));
+        }
         let mut buf = [0u8; 256];
         loop {
             if let Some(f) = self.pending.pop_front() {
@@ -78,6 +88,9 @@ impl StreamLink {
     /// through the runtime instead would wait for its timer wheel, which ticks in milliseconds.
     fn try_recv(&mut self) -> Result<Option<Frame>, LinkError> {
         use std::os::fd::AsRawFd;
+        if self.pacer.is_some() {
+            return self.recv_paced(None);
+        }
         let mut buf = [0u8; 256];
         while self.pending.is_empty() {
             // SAFETY: reading into a stack buffer of the given length from a descriptor we own
@@ -99,9 +112,40 @@ impl StreamLink {
         }
         Ok(self.pending.pop_front())
     }
+
+    /// The paced counterpart of both reads: the octets whose time has come, decoded as if read
+    /// from the port; with a deadline, waits for them until then.
+    fn recv_paced(&mut self, deadline: Option<Instant>) -> Result<Option<Frame>, LinkError> {
+        let mut buf = [0u8; 256];
+        loop {
+            if let Some(f) = self.pending.pop_front() {
+                return Ok(Some(f));
+            }
+            let Some(pacer) = &self.pacer else {
+                return Ok(None);
+            };
+            let n = pacer.take(&mut buf, deadline)?;
+            if n == 0 {
+                return Ok(None);
+            }
+            self.decode(&mut buf[..n]);
+        }
+    }
+
+    /// Paces the port at `line` from now on (a pacer already at `line` is kept).
+    fn pace(&mut self, line: &crate::line::LineSpec) -> Result<(), LinkError> {
+        use std::os::fd::AsRawFd;
+        if self.pacer.as_ref().is_some_and(|p| p.line() == line) {
+            return Ok(());
+        }
+        // A pacer at another rate stops first: two would read the same port.
+        self.pacer = None;
+        self.pacer = Some(Pacer::start(self.port.as_raw_fd(), line)?);
+        Ok(())
+    }
 }
 
-fn closed_or_io(e: std::io::Error) -> LinkError {
+pub(super) fn closed_or_io(e: std::io::Error) -> LinkError {
     if e.raw_os_error() == Some(EIO) {
         LinkError::Lost("the DUT side of the port is closed".into())
     } else {
@@ -155,6 +199,7 @@ impl SerialLink {
             decoder: Decoder::new(),
             pending: VecDeque::new(),
             noise: LineNoise::default(),
+            pacer: None,
         }))
     }
 }
@@ -349,6 +394,7 @@ impl PtyLink {
                 decoder: Decoder::new(),
                 pending: VecDeque::new(),
                 noise: LineNoise::default(),
+                pacer: None,
             },
             child,
         })
@@ -425,11 +471,62 @@ impl Link for PtyLink {
         let priority = super::super::os::RT_PRIORITY - 1;
         Some(super::super::os::fifo_and_pin(pid, priority, cpu))
     }
+    /// A PTY has no line rate of its own, so the link makes one (`super::pacing`). Refused
+    /// only if its threads cannot start; the run then says the link does not pace.
+    fn pace(&mut self, line: &crate::line::LineSpec) -> bool {
+        match self.stream.pace(line) {
+            Ok(()) => true,
+            Err(e) => {
+                eprintln!("wiprig: cannot pace the pty link: {e}");
+                false
+            }
+        }
+    }
 }
 
 impl Drop for PtyLink {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::pacing::tests::{Bench, ONE_AT_A_TIME};
+    use super::*;
+    use wiprig_protocol::{Message, RigHeartbeat};
+
+    #[test]
+    fn pacing_carries_frames_through_the_stream_link() {
+        let _one = ONE_AT_A_TIME
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut bench = Bench::new();
+        let mut link = StreamLink {
+            port: bench.master.take().expect("master"),
+            runtime: bench.runtime.take().expect("runtime"),
+            decoder: Decoder::new(),
+            pending: VecDeque::new(),
+            noise: LineNoise::default(),
+            pacer: None,
+        };
+        let line = crate::line::LineSpec {
+            baud: 115_200,
+            dut_compute_us: 500.0,
+        };
+        link.pace(&line).expect("pace");
+        let frame = Frame::new(9, Message::RigHeartbeat(RigHeartbeat { uptime_ms: 77 }));
+        let octets = crate::line::wire_octets(&frame);
+        let floor = Duration::from_secs_f64(2.0 * line.serialization_s(octets) + 500e-6);
+        let sent = Instant::now();
+        link.send(&frame).expect("send");
+        // Not before its time, however eagerly polled.
+        while sent.elapsed() < floor.saturating_sub(Duration::from_micros(50)) {
+            assert_eq!(link.try_recv().expect("try_recv"), None);
+        }
+        let echoed = link.recv(Duration::from_secs(1)).expect("recv");
+        assert!(sent.elapsed() >= floor, "{:?} < {floor:?}", sent.elapsed());
+        assert_eq!(echoed, Some(frame));
     }
 }

@@ -545,8 +545,26 @@ pub const METRICS: &[MetricDef] = &[
         better: Lower,
         gate_tolerance: Some(2.0),
         headline: None,
-        description: "Replies to an older frame than the one last sent (late or duplicate).",
+        description: "Replies whose round trip took more than one period longer than the line allows (the emulated line's round trip, a serial link's serialization time both ways, else none), and duplicates. A reply that takes as long as the line makes it is on time, even when that is more than one period.",
         get: Getter::Timing(|t| Some(t.late_replies as f64)),
+    },
+    MetricDef {
+        name: "loop_delay_mean_periods",
+        unit: "(periods)",
+        better: Lower,
+        gate_tolerance: Some(0.1),
+        headline: None,
+        description: "Mean delay an emulated line gave each reply, sensor frame sent to the reply's last octet in (serialization both ways and the DUT's compute); runs with a line only.",
+        get: Getter::Timing(|t| t.line.as_ref().map(|l| l.transport_delay_mean_periods)),
+    },
+    MetricDef {
+        name: "loop_delay_max_periods",
+        unit: "(periods)",
+        better: Lower,
+        gate_tolerance: Some(0.1),
+        headline: None,
+        description: "Longest delay an emulated line gave a reply (see loop_delay_mean_periods).",
+        get: Getter::Timing(|t| t.line.as_ref().map(|l| l.transport_delay_max_periods)),
     },
 ];
 

@@ -114,6 +114,7 @@ fn single(spec: &CampaignSpec, index: Option<usize>) -> CampaignSpec {
         timing: spec.timing,
         controller: spec.controller,
         firmware: spec.firmware.clone(),
+        line: spec.line,
         scenarios: index
             .and_then(|i| spec.scenarios.get(i))
             .cloned()

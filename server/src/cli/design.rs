@@ -78,19 +78,23 @@ pub fn run(args: &DesignArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The loop's delay margin with the discrete gain (how many periods late the command may take
-/// effect and the loop still settle), and its check by simulation half a period either side.
+/// The loop's delay margin with the discrete gain on the state the firmware's sensing filters
+/// estimate (how many periods late the command may take effect and the loop still settle),
+/// its check by simulation half a period either side, and the full-state loop's margin beside
+/// it (what the gain alone would tolerate).
 fn delay_margin(design: &wiprig_firmware::design::Design) -> anyhow::Result<serde_json::Value> {
-    use wiprig_firmware::design::delay;
+    use wiprig_firmware::design::delay::{self, LoopFilters};
     let t = design.discrete.t;
-    let m = delay::delay_margin(&design.model, t, &design.k_d, 200.0)?;
+    let filters = LoopFilters::of(&wiprig_firmware::reference::BuildOptions::default().sensing);
+    let m = delay::delay_margin(&design.model, t, &design.k_d, Some(&filters), 200.0)?;
     let mut out = serde_json::to_value(m)?;
     if let Some(p) = m.periods {
         // 20 s of the continuous model, the command applied late: the response's growth from
         // the run's second tenth to its last (below 1 settles, above diverges).
         let periods = (20.0 / t) as usize;
         let check = |tau: f64| {
-            let growth = delay::simulate(&design.model, t, &design.k_d, tau, periods);
+            let growth =
+                delay::simulate(&design.model, t, &design.k_d, Some(&filters), tau, periods);
             serde_json::json!({"delay_periods": tau, "growth": growth, "settles": growth < 1.0})
         };
         out["check"] = serde_json::json!({
@@ -98,5 +102,7 @@ fn delay_margin(design: &wiprig_firmware::design::Design) -> anyhow::Result<serd
             "outside": check(p + 0.5),
         });
     }
+    let full = delay::delay_margin(&design.model, t, &design.k_d, None, 200.0)?;
+    out["full_state"] = serde_json::json!({"periods": full.periods, "seconds": full.seconds});
     Ok(out)
 }

@@ -49,6 +49,11 @@ impl Progress {
         let timing = result
             .filter(|_| mode == TimingMode::Realtime)
             .map(timing_summary);
+        // A run over an emulated line, in either mode: what the line gave the loop.
+        let timing = match (timing, result.and_then(line_summary)) {
+            (Some(t), Some(l)) => Some(format!("{t}\n    {l}")),
+            (t, l) => t.or(l),
+        };
         match &self.bar {
             Some(bar) => {
                 bar.set_message(format!("{done}/{total} runs, last: {label} {status}"));
@@ -71,6 +76,19 @@ impl Progress {
             bar.finish_and_clear();
         }
     }
+}
+
+/// The line a run emulated, in one line: its budget and the delay it gave.
+fn line_summary(r: &RunResult) -> Option<String> {
+    let l = r.timing.line.as_ref()?;
+    let applied = l.applied_delay_max_periods.map_or(String::new(), |max| {
+        let unit = if max == 1.0 { "period" } else { "periods" };
+        format!(", each command applied at most {max:.0} {unit} after its frame")
+    });
+    Some(format!(
+        "line: {}; emulated loop delay {:.2} periods (max {:.2}){applied}",
+        l.budget, l.transport_delay_mean_periods, l.transport_delay_max_periods
+    ))
 }
 
 /// A real-time run's timing in one line: the loop's wake-up jitter, the round trip to the DUT,

@@ -52,6 +52,16 @@ fn full_timing() -> TimingMetrics {
         crc_errors: 9,
         late_replies: 10,
         jitter_histogram: vec![(1.0, 3)],
+        line: Some(crate::line::LineReport {
+            baud: 446_429,
+            dut_compute_us: 150.0,
+            budget: String::new(),
+            transport_delay_mean_periods: 11.0,
+            transport_delay_max_periods: 14.0,
+            applied_delay_mean_periods: Some(1.0),
+            applied_delay_max_periods: Some(1.0),
+            replies: 13,
+        }),
     }
 }
 
