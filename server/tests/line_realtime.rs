@@ -116,3 +116,67 @@ fn in_lockstep_the_firmware_process_gets_the_lines_delay_from_the_rigs_clock() {
     assert_eq!(line["applied_delay_max_periods"], 1.0);
     assert_eq!(r["timing"]["late_replies"], 0);
 }
+
+/// The paper-b-uart preset through the server: both runs pass, and comparing the direct run
+/// with the one over the UART shows what the line costs: the delay itself, and the estimate
+/// error it adds.
+#[test]
+fn paper_b_uart_passes_and_its_compare_shows_the_lines_cost() {
+    let db = common::temp_db("paper-b-uart");
+    let server = common::Server::start(&db);
+    let (status, v) = server.json(
+        "POST",
+        "/api/campaigns",
+        Some(r#"{"preset": "paper-b-uart"}"#),
+    );
+    assert_eq!(status, 202, "{v}");
+    let done = common::wait_done(&server, v["id"].as_i64().unwrap());
+    let runs = done["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert!(runs.iter().all(|r| r["passed"] == true), "{done}");
+    let id = |label: &str| {
+        runs.iter().find(|r| r["label"] == label).unwrap()["id"]
+            .as_i64()
+            .unwrap()
+    };
+    let (direct, uart) = (id("direct"), id("uart-446429"));
+    let (status, cmp) = server.json(
+        "GET",
+        &format!("/api/compare?a=run:{direct}&b=run:{uart}"),
+        None,
+    );
+    assert_eq!(status, 200, "{cmp}");
+    let metric = |name: &str| {
+        cmp["pairs"][0]["metrics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["metric"] == name)
+            .cloned()
+            .unwrap_or_else(|| panic!("no {name} in {cmp}"))
+    };
+    let warnings = cmp["warnings"].to_string();
+    assert!(
+        warnings.contains("different loop delays: baseline none, candidate 1.40 periods"),
+        "{warnings}"
+    );
+    let fd = metric("fd_error_rms_n");
+    assert!(
+        fd["b"].as_f64().unwrap() > fd["a"].as_f64().unwrap(),
+        "{fd}"
+    );
+    for name in ["max_tilt_rad", "final_phi_rad"] {
+        let m = metric(name);
+        assert!(m["delta"].as_f64().unwrap() != 0.0, "{m}");
+    }
+    let (status, run) = server.json("GET", &format!("/api/runs/{uart}"), None);
+    assert_eq!(status, 200);
+    let line = &run["run"]["timing"]["line"];
+    assert!(
+        line["budget"]
+            .as_str()
+            .unwrap()
+            .starts_with("446429 baud at 1 kHz: 37 % margin per direction; round trip >= 1.40 ms"),
+        "{run}"
+    );
+}

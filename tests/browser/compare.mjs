@@ -99,4 +99,30 @@ export function compareTests({ page: getPage, ids, open, apiJson, waitCampaign, 
     assertNoPageErrors("compare picker");
   });
 
+  test("compare: paper-b-uart shows what the UART's delay costs; the UART run's timing page names its line", async () => {
+    const r = await apiJson("/api/campaigns", { method: "POST", body: JSON.stringify({ preset: "paper-b-uart" }) });
+    assert.equal(r.status, 202, JSON.stringify(r.body));
+    const done = await waitCampaign(r.body.id);
+    assert.ok(done.runs.every((x) => x.passed), JSON.stringify(done.runs));
+    const direct = done.runs.find((x) => x.label === "direct").id;
+    const uart = done.runs.find((x) => x.label === "uart-446429").id;
+    await open(`#/compare?a=run:${direct}&b=run:${uart}`);
+    await page.check("#show-same");
+    const api = (await apiJson(`/api/compare?a=run:${direct}&b=run:${uart}`)).body;
+    const fd = api.pairs[0].metrics.find((m) => m.metric === "fd_error_rms_n");
+    assert.ok(fd.b > fd.a, JSON.stringify(fd));
+    // The rows cannot show a delay the baseline has none of: the warnings say it.
+    assert.match(await page.textContent("#compare-warnings"), /different loop delays: baseline none, candidate 1\.40 periods/);
+    const row = 'tr[data-metric="fd_error_rms_n"]';
+    assert.ok(await page.$(row), "the estimate error's row");
+    assert.match(await page.textContent(row), new RegExp(fd.b.toPrecision(3).slice(0, 4)));
+    await shot("compare-uart");
+    await open(`#/timing/${uart}`);
+    const body = await page.textContent("body");
+    assert.match(body, /446429 baud at 1 kHz: 37 % margin per direction; round trip >= 1\.40 ms/);
+    assert.match(body, /emulated loop delay mean 1\.40/);
+    await open(`#/timing/${direct}`);
+    assert.match(await page.textContent("body"), /Line\s*none emulated/);
+    assertNoPageErrors("compare uart");
+  });
 }

@@ -82,8 +82,9 @@ export async function timingView(root, [id], ctx) {
   // whole periods after which each command was applied.
   const lineWords = (l) => {
     if (!l) return "none emulated";
-    const applied = l.applied_delay_max_periods == null ? "" : ` · applied ${num(l.applied_delay_mean_periods, 3)} periods after its frame (max ${num(l.applied_delay_max_periods, 3)})`;
-    return `${l.budget} · emulated loop delay mean ${num(l.transport_delay_mean_periods, 3)}, max ${num(l.transport_delay_max_periods, 3)} periods${applied}`;
+    const periods = (n) => `${n} ${n === 1 ? "period" : "periods"}`;
+    const applied = l.applied_delay_max_periods == null ? "" : ` · each command applied at most ${periods(l.applied_delay_max_periods)} after its frame`;
+    return `${l.budget} · emulated loop delay mean ${l.transport_delay_mean_periods.toFixed(2)}, max ${l.transport_delay_max_periods.toFixed(2)} periods${applied}`;
   };
   const card = (label, value, extra) => h("div", { class: "stat" }, h("div", { class: "stat-label" }, label), h("div", { class: "stat-value" }, value), extra ? h("div", { class: "muted" }, extra) : null);
   const us = (v) => (v === null || v === undefined ? "—" : `${num(v, 4)} µs`);

@@ -380,9 +380,33 @@ pub fn compare_group(
         candidate_runs: b.len(),
         regressions: count(Verdict::Regression),
         improvements: count(Verdict::Improvement),
-        warnings: length_warnings(&metrics),
+        warnings: (length_warnings(&metrics).into_iter())
+            .chain(line_warning(&values(a, LOOP_DELAY), &values(b, LOOP_DELAY)))
+            .collect(),
         metrics,
     }
+}
+
+/// The metric an emulated line's delay is in.
+const LOOP_DELAY: &str = "loop_delay_mean_periods";
+
+/// Runs over different loop delays (an emulated line on one side only, or another baud or
+/// compute time) are compared on purpose (what does the line cost?) or by mistake; either way
+/// the answer says so, since a run without a line has no delay metric to show in the rows.
+fn line_warning(a: &[f64], b: &[f64]) -> Option<String> {
+    let words = |v: &[f64]| {
+        if v.is_empty() {
+            "none".to_string()
+        } else {
+            format!("{:.2} periods", stats::median_p95(v).0)
+        }
+    };
+    let (wa, wb) = (words(a), words(b));
+    (wa != wb).then(|| {
+        format!(
+            "different loop delays: baseline {wa}, candidate {wb} (an emulated line, {LOOP_DELAY}); the differences include what the delay costs"
+        )
+    })
 }
 
 fn summary(values: &[f64]) -> Summary {
