@@ -187,14 +187,26 @@ fn pacing_queues_a_frame_behind_the_one_on_the_line() {
     let frame_s = line.serialization_s(FRAME);
     let mut gaps = Vec::new();
     for tag in 1..=20 {
+        let before = Instant::now();
         pacer.send(&frame(tag)).expect("send");
         pacer.send(&frame(tag + 100)).expect("send");
-        std::thread::sleep(Duration::from_secs_f64(2.0 * frame_s + 1e-3));
-        let delivered = pacer.delivered();
-        let [.., a, b] = delivered[..] else {
-            panic!("two deliveries expected: {delivered:?}")
+        // Both delivered: two frame times at the least, longer on a loaded machine (the
+        // gap between them is what is measured, from the pacer's own stamps).
+        let give_up = before + Duration::from_secs(2);
+        let new = loop {
+            let new: Vec<Instant> = (pacer.delivered().into_iter())
+                .filter(|&d| d > before)
+                .collect();
+            if new.len() >= 2 {
+                break new;
+            }
+            assert!(
+                Instant::now() < give_up,
+                "two deliveries expected within 2 s, got {new:?}"
+            );
+            std::thread::sleep(Duration::from_micros(200));
         };
-        gaps.push(b.duration_since(a).as_secs_f64());
+        gaps.push(new[1].duration_since(new[0]).as_secs_f64());
     }
     let median = median(&mut gaps);
     eprintln!(
