@@ -145,6 +145,26 @@ pub fn expected_round_trip_s(spec: &super::spec::CampaignSpec, index: usize) -> 
         .map_or(0.0, |line| line.min_round_trip_s())
 }
 
+/// A line as a command line gives it: `BAUD` or `BAUD:COMPUTE_US` (`446429:150`), or `none`
+/// for no line at all (`Ok(None)`). The values are checked as a spec's are.
+pub fn parse_flag(text: &str) -> Result<Option<LineSpec>, String> {
+    if text == "none" {
+        return Ok(None);
+    }
+    let (baud, compute) = text.split_once(':').unwrap_or((text, "0"));
+    let line = LineSpec {
+        baud: baud.parse().map_err(|_| {
+            format!("`{text}`: the baud `{baud}` is not a whole number (BAUD[:COMPUTE_US] or none)")
+        })?,
+        dut_compute_us: compute
+            .parse()
+            .map_err(|_| format!("`{text}`: the compute time `{compute}` is not a number of us"))?,
+    };
+    line.validate("line")
+        .map_err(|e| format!("`{text}`: {}", e.reason))?;
+    Ok(Some(line))
+}
+
 /// Octets `frame` takes on the wire (COBS overhead and the delimiter included).
 pub fn wire_octets(frame: &Frame) -> usize {
     let mut wire = [0u8; MAX_FRAME_LEN];
@@ -380,6 +400,17 @@ mod tests {
         assert_eq!(period_of_arrival(0.002 - 1e-7, 0.001), 1);
         assert_eq!(period_of_arrival(0.002 + 1e-7, 0.001), 2);
         assert_eq!(period_of_arrival(0.0, 0.001), 0);
+    }
+
+    #[test]
+    fn the_flag_reads_baud_and_compute_or_none() {
+        let line = parse_flag("446429:150").unwrap().unwrap();
+        assert_eq!((line.baud, line.dut_compute_us), (446_429, 150.0));
+        assert_eq!(parse_flag("230400").unwrap().unwrap().dut_compute_us, 0.0);
+        assert_eq!(parse_flag("none").unwrap(), None);
+        assert!(parse_flag("fast").unwrap_err().contains("baud `fast`"));
+        assert!(parse_flag("9600:-3").unwrap_err().contains("[0, 100000]"));
+        assert!(parse_flag("1:0").unwrap_err().contains("300..="));
     }
 
     #[test]

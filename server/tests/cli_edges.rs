@@ -192,3 +192,63 @@ fn design_reports_the_delay_margin_checked_by_simulation() {
     assert_eq!(m["check"]["inside"]["settles"], true, "{m}");
     assert_eq!(m["check"]["outside"]["settles"], false, "{m}");
 }
+
+#[test]
+fn run_line_puts_every_scenario_over_a_uart_or_none() {
+    let dir = common::TempDir::new("cli-line");
+    let out = dir.0.join("out.json");
+    let run = wiprig(&[
+        "run",
+        "paper-b-uart",
+        "--line",
+        "460800:200",
+        "--json",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    for r in v["runs"].as_array().unwrap() {
+        // Both scenarios, the direct one too, over the command line's line.
+        assert_eq!(r["timing"]["line"]["baud"], 460_800, "{r}");
+        assert_eq!(r["timing"]["line"]["dut_compute_us"], 200.0);
+    }
+    assert!(text(&run.stderr).contains("line: 460800 baud at 1 kHz"));
+    let none = wiprig(&[
+        "run",
+        "paper-b-uart",
+        "--line",
+        "none",
+        "--json",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(none.status.code(), Some(0), "{}", text(&none.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(
+        v["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|r| r["timing"].get("line").is_none())
+    );
+    for (bad, says) in [
+        ("fast", "the baud `fast` is not a whole number"),
+        ("9600:x", "the compute time `x`"),
+    ] {
+        let out = wiprig(&["run", "paper-b", "--line", bad]);
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        assert!(
+            text(&out.stderr).contains(says),
+            "{bad}: {}",
+            text(&out.stderr)
+        );
+    }
+    let slow = wiprig(&["run", "paper-b", "--line", "115200"]);
+    assert_eq!(slow.status.code(), Some(2));
+    assert!(
+        text(&slow.stderr).contains("line.baud: 115200 baud cannot carry 1000 Hz"),
+        "{}",
+        text(&slow.stderr)
+    );
+}

@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// Override the timing mode.
     #[arg(long, value_parser = ["lockstep", "realtime"])]
     mode: Option<String>,
+    /// Put every scenario over an emulated UART: `BAUD` or `BAUD:COMPUTE_US` (the DUT's
+    /// compute per frame, e.g. `446429:150`), or `none` to run without one (docs/line.md).
+    #[arg(long, value_name = "BAUD[:COMPUTE_US]", value_parser = line_flag)]
+    line: Option<LineFlag>,
     /// Override the control rate (Hz).
     #[arg(long)]
     rate_hz: Option<u32>,
@@ -64,6 +68,15 @@ pub struct RunArgs {
     /// Write each run as an MCAP file (Foxglove, PlotJuggler, ...) into this folder.
     #[arg(long, value_name = "DIR")]
     mcap: Option<PathBuf>,
+}
+
+/// `--line`'s value: a line, or none (clap reads a bare `Option<Option<_>>` as a flag whose
+/// value may be left out, which `--line` must not be).
+#[derive(Debug, Clone, Copy)]
+struct LineFlag(Option<crate::rig::line::LineSpec>);
+
+fn line_flag(text: &str) -> Result<LineFlag, String> {
+    crate::rig::line::parse_flag(text).map(LineFlag)
 }
 
 /// Outcome for the exit code (an error is the `Err` of [`run`]: exit 2).
@@ -105,6 +118,12 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
         spec.firmware = Some(firmware.clone());
         for s in &mut spec.scenarios {
             s.firmware = None;
+        }
+    }
+    if let Some(LineFlag(line)) = args.line {
+        spec.line = line;
+        for s in &mut spec.scenarios {
+            s.line = None;
         }
     }
     if let Some(mode) = &args.mode {
