@@ -46,21 +46,40 @@ const DRAIN_SLICE: Duration = Duration::from_micros(50);
 /// How long after sending a sensor frame the loop polls for its reply without sleeping.
 const REPLY_SPIN: Duration = Duration::from_micros(150);
 
+/// How long before a reply is due the loop stops sleeping and polls for it: more than a
+/// slice's usual oversleep, so the reply's arrival is timed to the microsecond.
+const WAKE_BEFORE_DUE: Duration = Duration::from_micros(60);
+
 /// Sleeps in short slices until just before `deadline`, calling `between` after each slice (the
 /// loop drains replies there, so a reply's arrival time is known to ~a slice, not to a
-/// period), then spins to the deadline.
+/// period), then spins to the deadline. `between` also says when the next reply is due (its
+/// frame's send time plus the round trip the line allows): from just before then until it
+/// comes (or [`REPLY_SPIN`] past due), the loop polls without sleeping, so a reply over a
+/// slow line is timed as closely as one over a PTY.
 fn wait_until<E>(
     deadline: Instant,
     spin: Duration,
-    mut between: impl FnMut() -> Result<(), E>,
+    mut between: impl FnMut() -> Result<Option<Instant>, E>,
 ) -> Result<(), E> {
     loop {
         let now = Instant::now();
         if now + spin >= deadline {
             break;
         }
-        between()?;
-        let left = deadline.saturating_duration_since(Instant::now() + spin);
+        let due = between()?;
+        let mut left = deadline.saturating_duration_since(Instant::now() + spin);
+        if let Some(due) = due {
+            // Bounded by the spin window (a quarter period) either side of the due time, so
+            // the loop still sleeps part of every period (see `spin_window`).
+            let (early, late) = (WAKE_BEFORE_DUE.min(spin), REPLY_SPIN.min(spin));
+            if now + early >= due && now < due + late {
+                std::hint::spin_loop();
+                continue;
+            }
+            if due > now {
+                left = left.min((due - now).saturating_sub(early));
+            }
+        }
         std::thread::sleep(left.min(DRAIN_SLICE));
     }
     while Instant::now() < deadline {
@@ -115,6 +134,11 @@ struct Replies {
     /// (`crate::line::expected_round_trip_s`), so a reply that took as long as the line makes it
     /// is on time even when that is more than a period.
     late_after_us: f64,
+    /// The round trip the line allows (`crate::line::expected_round_trip_s`).
+    round_trip: Duration,
+    /// Frames sent and not yet answered, oldest first, while a reply to them may still come
+    /// on time: what [`Replies::next_due`] looks at.
+    in_flight: std::collections::VecDeque<(u32, Instant)>,
     sent_at: Vec<(u32, Instant)>,
     latest_sent: Option<u32>,
     held_seq: Option<u32>,
@@ -125,10 +149,12 @@ struct Replies {
 }
 
 impl Replies {
-    fn new(late_after_us: f64) -> Self {
+    fn new(round_trip: Duration, period: Duration) -> Self {
         let never = (u32::MAX, Instant::now());
         Self {
-            late_after_us,
+            late_after_us: (round_trip + period).as_secs_f64() * 1e6,
+            round_trip,
+            in_flight: std::collections::VecDeque::with_capacity(64),
             sent_at: vec![never; SEND_RING],
             latest_sent: None,
             held_seq: None,
@@ -141,6 +167,25 @@ impl Replies {
     fn sent(&mut self, seq: u32, at: Instant) {
         self.sent_at[seq as usize % SEND_RING] = (seq, at);
         self.latest_sent = Some(seq);
+        if self.in_flight.len() >= SEND_RING {
+            self.in_flight.pop_front();
+        }
+        self.in_flight.push_back((seq, at));
+    }
+
+    /// When the oldest reply still to come is due (its frame's send time plus the round trip
+    /// the line allows); frames answered, or whose reply is already late, are dropped first.
+    fn next_due(&mut self) -> Option<Instant> {
+        let now = Instant::now();
+        while let Some(&(seq, at)) = self.in_flight.front() {
+            let answered = self.sent_at[seq as usize % SEND_RING].0 != seq;
+            let late = now.duration_since(at).as_secs_f64() * 1e6 > self.late_after_us;
+            if !(answered || late) {
+                return Some(at + self.round_trip);
+            }
+            self.in_flight.pop_front();
+        }
+        None
     }
 
     /// Books a reply; returns it when it is newer than the command held.
@@ -199,7 +244,7 @@ fn run_loop(
     debug_assert_eq!(setup.spin_window_us, spin.as_micros() as u64);
     let mut jitter = LatencyHistogram::new();
     let round_trip_s = super::line::expected_round_trip_s(spec, index);
-    let mut replies = Replies::new((round_trip_s + run.dt()) * 1e6);
+    let mut replies = Replies::new(Duration::from_secs_f64(round_trip_s), period);
     // Spin for the reply only when it can come within the spin (not over a slow line).
     let reply_spin = if round_trip_s * 1e6 < REPLY_SPIN.as_micros() as f64 {
         REPLY_SPIN
@@ -228,7 +273,10 @@ fn run_loop(
             end = stopped;
             break;
         }
-        if let Err(e) = wait_until(deadline, spin, || drain(&mut run, &mut replies, t)) {
+        if let Err(e) = wait_until(deadline, spin, || {
+            drain(&mut run, &mut replies, t)?;
+            Ok::<_, super::link::LinkError>(replies.next_due())
+        }) {
             end = RunEnd::LinkLost {
                 at_s: t,
                 message: e.to_string(),

@@ -30,10 +30,14 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use wiprig_protocol::MAX_FRAME_LEN;
 
-/// How long before a delimiter's time the TX thread stops sleeping and spins: more than a
-/// timer's usual oversleep (50 us of default slack, plus the wake-up), so the delimiter goes
-/// out within a microsecond or two of its time unless the thread is preempted.
-const SPIN: Duration = Duration::from_micros(150);
+/// How long before a delimiter's time the TX thread stops sleeping and spins: about the
+/// oversleep of a SCHED_FIFO sleep with no timer slack (a few to ~20 us here), so the
+/// delimiter goes out within a few microseconds of its time (10, 20 and 40 us gave the same
+/// round trips to a microsecond). Short, because the thread shares
+/// the first core with the RX thread and the firmware process at the same SCHED_FIFO
+/// priority: at 5 kHz a 150 us spin per frame left them too little of it, the firmware's
+/// writes timed out and it quit.
+const SPIN: Duration = Duration::from_micros(20);
 /// The longest sleep between writes of a frame's earlier octets: they need not go out one by
 /// one (nothing acts on them), only never early, so they go in a few batches per frame.
 const TX_SLICE: Duration = Duration::from_micros(200);
@@ -169,13 +173,24 @@ fn dup(fd: RawFd) -> Result<OwnedFd, LinkError> {
 }
 
 /// What a pacer thread asks of the OS: SCHED_FIFO below the rig's loop (like a firmware process
-/// the rig starts), on the first core, away from the loop's, when there is more than one; and
-/// no timer slack, so its sleeps end when asked. Refusals leave it an ordinary thread.
+/// the rig starts), off the loop's core, and no timer slack, so its sleeps end when asked.
+/// Refusals leave it an ordinary thread.
+///
+/// Off the loop's core: the thread is started from the loop's own thread, pinned to that core,
+/// and inherits the pin (`os::loop_cpu` on it sees one CPU, so it cannot be asked). It takes
+/// the process's main thread's CPUs instead, which during the run are every core but the loop's
+/// (`isolation`). Left on the loop's core, a SCHED_FIFO pacer waiting out a full port starved
+/// the loop's thread once that had dropped its own priority at the run's end.
 fn raise_thread() {
-    let cpu = crate::os::loop_cpu().map(|_| 0);
-    let _ = crate::os::fifo_and_pin(0, crate::os::RT_PRIORITY - 1, cpu);
-    // SAFETY: prctl on the calling thread with a plain integer argument.
+    let _ = crate::os::fifo_and_pin(0, crate::os::RT_PRIORITY - 1, None);
+    // SAFETY: getpid, and sched_{get,set}affinity on a cpu_set_t the kernel fills; prctl on the
+    // calling thread with a plain integer argument.
     unsafe {
+        let mut main: libc::cpu_set_t = std::mem::zeroed();
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if libc::sched_getaffinity(libc::getpid(), size, &mut main) == 0 {
+            libc::sched_setaffinity(0, size, &main);
+        }
         libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong);
     }
 }
@@ -397,8 +412,11 @@ fn send_paced(
         }
         std::thread::sleep(last_at.saturating_duration_since(now + SPIN).min(TX_SLICE));
     }
+    // Yielding, not spinning: a SCHED_FIFO thread that spins keeps the RX thread and the
+    // firmware (same priority, same core) off the CPU; a yield lets them run and comes back at
+    // once when they have nothing to do.
     while Instant::now() < last_at {
-        std::hint::spin_loop();
+        std::thread::yield_now();
     }
     // Stamped before the write, so that the RX thread, which may see the reply before this
     // thread runs again, always finds this frame's delivery when it sets the reply's floor.

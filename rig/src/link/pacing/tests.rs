@@ -251,3 +251,64 @@ fn pacing_reports_a_closed_dut_side_as_lost() {
     );
     assert!(matches!(pacer.send(&frame(8)), Err(LinkError::Lost(_))));
 }
+
+/// The CPUs `/proc` says thread `tid` of this process may run on.
+fn allowed_cpus(tid: &str) -> String {
+    std::fs::read_to_string(format!("/proc/self/task/{tid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .unwrap_or("")
+        .trim()
+        .to_string()
+}
+
+#[test]
+fn pacing_threads_leave_the_loop_core_they_were_started_from() {
+    let _one = lock(&ONE_AT_A_TIME);
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cpus < 2 {
+        eprintln!("one core: there is no other core for the pacer to leave the loop's for");
+        return;
+    }
+    let main = allowed_cpus(&std::process::id().to_string());
+    let bench = Bench::new();
+    let fd = bench.master_fd();
+    // Started from a thread pinned to the last core, as the real-time loop's is.
+    let pacer = std::thread::spawn(move || {
+        // SAFETY: cpu_set_t is plain data; sched_setaffinity on the calling thread.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpus - 1, &mut set);
+            assert_eq!(
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set),
+                0
+            );
+        }
+        let line = LineSpec {
+            baud: 446_429,
+            dut_compute_us: 0.0,
+        };
+        Pacer::start(fd, &line).expect("pacer")
+    })
+    .join()
+    .expect("the starting thread");
+    let pacers: Vec<String> = std::fs::read_dir("/proc/self/task")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|tid| {
+            std::fs::read_to_string(format!("/proc/self/task/{tid}/comm"))
+                .is_ok_and(|c| c.starts_with("wiprig-pace"))
+        })
+        .collect();
+    assert_eq!(pacers.len(), 2, "the TX and RX threads");
+    for tid in &pacers {
+        assert_eq!(
+            allowed_cpus(tid),
+            main,
+            "pacer thread {tid} kept the loop core's pin"
+        );
+    }
+    drop(pacer);
+}
