@@ -282,6 +282,18 @@ impl FirmwareCommand {
         let _ = SELF_FIRMWARE.set(args.iter().map(|a| a.to_string()).collect());
     }
 
+    /// Whether this firmware could be started here: its program is a file (or on `PATH`),
+    /// and, for the MCU, its image is built too (QEMU alone runs nothing). What a rig agent
+    /// advertises.
+    pub fn can_start(&self) -> bool {
+        let found = self.program.is_file()
+            || (self.program.components().count() == 1
+                && std::env::var_os("PATH").is_some_and(|paths| {
+                    std::env::split_paths(&paths).any(|p| p.join(&self.program).is_file())
+                }));
+        found && super::qemu::image_present(self)
+    }
+
     /// What to do when `program` cannot be started: the command that builds it.
     fn build_hint(program: &std::path::Path) -> &'static str {
         match program.file_name().and_then(|n| n.to_str()) {
@@ -496,6 +508,33 @@ mod tests {
     use super::super::pacing::tests::{Bench, ONE_AT_A_TIME};
     use super::*;
     use wiprig_protocol::{Message, RigHeartbeat};
+
+    #[test]
+    fn a_firmware_can_start_only_when_its_program_and_image_are_there() {
+        let on_path = FirmwareCommand {
+            program: "sh".into(),
+            args: vec![],
+        };
+        assert!(on_path.can_start());
+        let missing = FirmwareCommand {
+            program: "/nonexistent/wiprig-fw-c".into(),
+            args: vec![],
+        };
+        assert!(!missing.can_start());
+        // QEMU installed is not enough: the image must be built.
+        let dir = std::env::temp_dir().join(format!("wiprig-can-start-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (fake_qemu, image) = (dir.join("qemu-system-arm"), dir.join("wiprig-mcu"));
+        std::fs::write(&fake_qemu, "").unwrap();
+        let with = |image: &std::path::Path| FirmwareCommand {
+            program: fake_qemu.clone(),
+            ..super::super::qemu::command(image.to_path_buf())
+        };
+        assert!(!with(&image).can_start(), "no image yet");
+        std::fs::write(&image, "").unwrap();
+        assert!(with(&image).can_start());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn pacing_carries_frames_through_the_stream_link() {

@@ -53,6 +53,11 @@ pub(super) fn is_qemu(firmware: &FirmwareCommand) -> bool {
         .is_some_and(|n| n.starts_with("qemu-system-"))
 }
 
+/// For a QEMU machine, whether its image is there; true for anything else.
+pub(super) fn image_present(firmware: &FirmwareCommand) -> bool {
+    !is_qemu(firmware) || kernel(firmware).is_some_and(|image| Path::new(image).is_file())
+}
+
 fn kernel(firmware: &FirmwareCommand) -> Option<&str> {
     let at = firmware.args.iter().position(|a| a == "-kernel")?;
     firmware.args.get(at + 1).map(String::as_str)

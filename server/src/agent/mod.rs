@@ -115,10 +115,7 @@ pub async fn run(setup: AgentSetup, shutdown: CancellationToken) -> anyhow::Resu
 fn info(setup: &AgentSetup) -> AgentInfo {
     let firmwares = crate::rig::spec::FIRMWARES
         .iter()
-        .filter(|name| {
-            FirmwareCommand::named(name)
-                .is_some_and(|c| c.program.is_file() || which(&c.program).is_some())
-        })
+        .filter(|name| FirmwareCommand::named(name).is_some_and(|c| c.can_start()))
         .map(|s| s.to_string())
         .collect();
     AgentInfo {
@@ -130,17 +127,6 @@ fn info(setup: &AgentSetup) -> AgentInfo {
         host: setup.host.clone(),
         version: env!("CARGO_PKG_VERSION").to_string(),
     }
-}
-
-fn which(program: &std::path::Path) -> Option<std::path::PathBuf> {
-    if program.components().count() > 1 {
-        return None;
-    }
-    std::env::var_os("PATH").and_then(|paths| {
-        std::env::split_paths(&paths)
-            .map(|p| p.join(program))
-            .find(|p| p.is_file())
-    })
 }
 
 /// Registers until a server answers; a refusal (bad token, bad name, other version) is an
