@@ -180,3 +180,68 @@ fn paper_b_uart_passes_and_its_compare_shows_the_lines_cost() {
         "{run}"
     );
 }
+
+/// A firmware that dies mid-run behind the paced link: the run ends `link_lost` with its data
+/// so far, and `wiprig run` exits (the pacing threads stop with the link; they must not hold
+/// the rig's loop, or the run would never end).
+#[test]
+fn a_firmware_killed_behind_the_paced_link_is_link_lost_and_the_run_ends() {
+    let dir = common::TempDir::new("line-kill");
+    let spec = dir.0.join("spec.json");
+    let out = dir.0.join("out.json");
+    std::fs::write(
+        &spec,
+        r#"{"name": "kill", "link": "pty", "seed": 4,
+            "timing": {"mode": "realtime", "rate_hz": 1000},
+            "line": {"baud": 446429, "dut_compute_us": 150},
+            "scenarios": [{"name": "still", "duration_s": 20.0, "x0": [0, 0, 0.01, 0]}]}"#,
+    )
+    .unwrap();
+    let mut rig = Command::new(env!("CARGO_BIN_EXE_wiprig"))
+        .args([
+            "run",
+            spec.to_str().unwrap(),
+            "--json",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // The firmware is the rig's child process, started by whichever of its threads runs the
+    // run (`/proc` lists children per thread).
+    let tasks = format!("/proc/{}/task", rig.id());
+    let start = std::time::Instant::now();
+    let firmware: i32 = loop {
+        let child = std::fs::read_dir(&tasks)
+            .into_iter()
+            .flatten()
+            .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("children")).ok())
+            .find_map(|text| text.split_whitespace().next()?.parse().ok());
+        if let Some(pid) = child {
+            break pid;
+        }
+        assert!(start.elapsed().as_secs() < 20, "no firmware process");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    // SAFETY: kill(2) on a pid this test read from the rig's children.
+    assert_eq!(unsafe { libc::kill(firmware, libc::SIGKILL) }, 0);
+    let killed = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = rig.try_wait().unwrap() {
+            break status;
+        }
+        if killed.elapsed().as_secs() > 30 {
+            let _ = rig.kill();
+            panic!("wiprig run did not end 30 s after its firmware was killed");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert_eq!(status.code(), Some(1), "a lost link is a failed run");
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let run = &report["runs"][0];
+    assert_eq!(run["end"]["status"], "link_lost", "{run}");
+    let at = run["end"]["at_s"].as_f64().unwrap();
+    assert!(at > 1.0 && at < 19.0, "lost at {at} s");
+}
