@@ -239,10 +239,6 @@ impl LineClock {
         }
     }
 
-    pub fn line(&self) -> &LineSpec {
-        &self.line
-    }
-
     /// The rig starts sending `octets` at `at_s`: when their last octet is in at the DUT.
     pub fn to_dut(&mut self, at_s: f64, octets: usize) -> f64 {
         let start = at_s.max(self.to_dut_free_s);
