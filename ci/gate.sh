@@ -1,6 +1,6 @@
 #!/bin/sh
 # The CI regression gate, as the GitHub Actions and GitLab CI examples of docs/ci.md run it (and
-# server/tests/gate.rs runs it too, so the documented commands are the tested ones):
+# server/tests/suite/gate.rs runs it too, so the documented commands are the tested ones):
 #
 #   1. build the fixed-point C firmware (the campaign tests it, a process on a pseudo-terminal
 #      as the TMS320 sits on its UART);

@@ -27,7 +27,7 @@ macro_rules! asset {
 }
 
 /// Every file the dashboard serves. The views (`views/*.js`) are ES modules that `app.js`
-/// imports: a new module needs its line here (`server/tests/web.rs` checks that every file of
+/// imports: a new module needs its line here (`server/tests/suite/web.rs` checks that every file of
 /// `web-static/` is served).
 pub const ASSETS: &[Asset] = &[
     asset!("/", "index.html", "text/html; charset=utf-8"),

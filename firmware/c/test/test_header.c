@@ -1,7 +1,7 @@
 /*
  * Design-header check of the C firmware, for ANY design header (built with
  * -DWFW_GAINS_HEADER='"path"'; `make check-design-header`, `make check-other-params`, and the
- * Rust test firmware/tests/c_header.rs, which builds it against headers designed for other
+ * Rust test firmware/tests/suite/c_header.rs, which builds it against headers designed for other
  * parameter sets).
  *
  * It checks, with integers only like the core, that the firmware built against the header runs

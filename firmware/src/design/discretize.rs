@@ -11,7 +11,7 @@
 //! B_d = int_0^T e^{As} ds B together, without inverting A (the WIP's A is singular: phi is a
 //! pure integrator, so the textbook A^-1 (A_d - I) B is not available). The exponential is
 //! nalgebra's `Matrix::exp`, a scaling-and-squaring Pade approximant (Higham 2005, via Eigen's
-//! port); `tests/design.rs` checks it against a fine RK4 integration of the continuous system
+//! port); `tests/suite/design.rs` checks it against a fine RK4 integration of the continuous system
 //! and against the Taylor series.
 
 use super::DesignError;

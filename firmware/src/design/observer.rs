@@ -26,7 +26,7 @@
 //! `-(L A e_theta) / (L W)` newton per radian of pitch bias. White per-sample measurement noise
 //! reaches F_hat unfiltered through the `L y` term, whose standard deviation is
 //! `sqrt(sum L_i^2 sigma_i^2)`. These reproduce the reference table's columns and are the
-//! independent check that the three L formulas are the table's (see `tests/design.rs`).
+//! independent check that the three L formulas are the table's (see `tests/suite/design.rs`).
 //!
 //! # The three choices
 //!
@@ -165,7 +165,7 @@ impl Sensitivities {
 // period (at rest, or in steady state). In a transient y moves within the period, which the
 // hold ignores: O(T^2) per step, O(T) accumulated over the observer's ~1/(pT)-step memory. For
 // a 10 N step push at 1 kHz the error departs from `a_z^k` by at most 0.08 N (moment), 0.29 N
-// (min-norm) and 0.32 N (wheel-row), ten times less at 10 kHz (`tests/design.rs`).
+// (min-norm) and 0.32 N (wheel-row), ten times less at 10 kHz (`tests/suite/design.rs`).
 //
 // [`ObserverCoefficients::exact_for_zoh_plant`] is the alternative that is exact for the
 // sampled plant instead (same firmware arithmetic, error exactly `a_z^k` for held inputs).

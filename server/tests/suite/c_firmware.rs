@@ -11,7 +11,7 @@
 //! criteria's margins. A bug (a wrong gain, a sign, a filter off by a sample) shows as tens of
 //! newtons of F_hat or degrees of tilt.
 
-mod common;
+use crate::common;
 
 use common::{Server, temp_db, wait_done};
 use wiprig_server::rig::campaign::{CollectedRun, run_scenario};

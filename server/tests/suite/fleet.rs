@@ -5,7 +5,7 @@
 //! killed agent ends interrupted with its chunks; a viewer on the other replica sees it live;
 //! and agents authenticate with their own token and report only on runs they hold.
 
-mod common;
+use crate::common;
 
 use common::postgres::PgCluster;
 use common::{Server, create, outcome, temp_config, temp_db, wait_done};

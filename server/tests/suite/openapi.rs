@@ -3,7 +3,7 @@
 //! served (and behind the API's layers), and no route reaches the API except through the list
 //! that documents it (`api::api_routes`).
 
-mod common;
+use crate::common;
 
 use common::{Server, temp_config, temp_db};
 use serde_json::Value;

@@ -4,7 +4,7 @@
 //! naming the metric), run in lockstep in-process to stay fast. Then the API's compare with the
 //! same tolerances, and its warning for runs of different lengths.
 
-mod common;
+use crate::common;
 
 use common::{Server, temp_db, wait_done};
 use serde_json::{Value, json};

@@ -6,7 +6,7 @@
 
 use std::time::{Duration, Instant};
 
-mod common;
+use crate::common;
 
 use common::{Server, temp_db, wait_done};
 

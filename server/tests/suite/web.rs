@@ -2,7 +2,7 @@
 //! content type, byte for byte the file in `web-static/`, and leaves other paths (above all
 //! `/api/...`) to the API, whose 404s stay JSON.
 
-mod common;
+use crate::common;
 
 use common::{Server, temp_db};
 

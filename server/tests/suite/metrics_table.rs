@@ -1,7 +1,7 @@
 //! `GET /api/metrics` against the real server binary: the rig's metrics table as the dashboard
 //! and scripts read it, and the headline columns a campaign's run rows carry.
 
-mod common;
+use crate::common;
 
 use common::{Server, temp_db, wait_done};
 

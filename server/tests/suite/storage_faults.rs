@@ -4,7 +4,7 @@
 //! opened. What is checked is what a user would see: no run left `running`, nothing stored lost,
 //! errors that name storage, and a log that says what happened once.
 
-mod common;
+use crate::common;
 
 use common::{Log, Server, TempDir, create, realtime_spec, stored_samples, wait_running_run};
 use std::io::Write;

@@ -5,7 +5,7 @@
 //! seeded search over the stored runs and finishes it with no run done twice), and a case it
 //! found replays as a new campaign on another link.
 
-mod common;
+use crate::common;
 
 use common::postgres::PgCluster;
 use common::{Server, TempDir, create, temp_config};

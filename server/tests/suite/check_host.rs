@@ -342,7 +342,7 @@ fn bad_arguments_exit_2_naming_the_option() {
     );
 }
 
-mod common;
+use crate::common;
 
 #[test]
 fn the_server_checks_its_host_at_start_and_health_shows_the_report() {

@@ -3,7 +3,7 @@
 //! same series), a restart that finds it again, and a kill -9 mid-campaign recovered on the
 //! next start.
 
-mod common;
+use crate::common;
 
 use common::postgres::PgCluster;
 use common::{Server, create, outcome, temp_db, wait_done};

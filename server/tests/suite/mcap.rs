@@ -3,7 +3,7 @@
 //! (`scripts/check-mcap.py`, in a venv under `target/` made once with pinned packages), and
 //! compared with the same run's CSV: every channel, every sample, bit for bit, and the times.
 
-mod common;
+use crate::common;
 
 use common::{Server, TempDir, create, temp_db, wait_done};
 use serde_json::Value;

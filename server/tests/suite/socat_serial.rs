@@ -12,7 +12,7 @@
 //! socat comes from Debian (`apt-get install socat`; `.ci/run` installs it). Without it these
 //! tests fail, naming it: a skipped test would pass silently.
 
-mod common;
+use crate::common;
 
 use serde_json::Value;
 use std::io::{BufRead, BufReader};

@@ -3,7 +3,7 @@
 //! each envelope boundary is bracketed the same way by a plain sweep; and the same seed gives
 //! the same search.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 use wiprig_server::rig::campaign::run_all;

@@ -2,7 +2,7 @@
 //! bit: the series chunks of migration 0002's era survive 0003's table rebuild, and the store then
 //! writes the new encodings next to them.
 
-mod common;
+use crate::common;
 
 use common::TempDir;
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePoolOptions};

@@ -3,7 +3,8 @@
 //! or an interruption (real time, its chunks kept), only the holder reporting, and campaigns
 //! that settle whoever ends their last run.
 
-mod common;
+use crate::common;
+use crate::on_both_backends;
 
 use common::backends::TestDb;
 use serde_json::json;

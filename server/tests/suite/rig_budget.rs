@@ -271,7 +271,7 @@ fn after_a_stall_the_plant_has_integrated_the_elapsed_time_with_the_held_command
     }
 }
 
-mod common;
+use crate::common;
 
 #[test]
 fn the_server_stores_an_invalid_run_counts_it_apart_and_compare_leaves_it_out() {

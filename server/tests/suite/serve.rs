@@ -2,7 +2,7 @@
 //! serial allowlist, workers), the queue's exclusivity for real-time runs, and what a shutdown
 //! or a crash leaves of a run in progress. All against the real binary and a real SQLite file.
 
-mod common;
+use crate::common;
 
 use common::{
     Server, create, realtime_spec, stored_samples, temp_config, temp_db, wait_done,

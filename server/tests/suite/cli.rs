@@ -2,7 +2,7 @@
 
 use std::process::{Command, Output};
 
-mod common;
+use crate::common;
 
 fn wiprig(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_wiprig"))

@@ -5,7 +5,7 @@
 
 use std::process::{Command, Output};
 
-mod common;
+use crate::common;
 
 fn wiprig(args: &[&str]) -> Output {
     wiprig_with(args, &[])

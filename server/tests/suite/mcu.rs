@@ -14,7 +14,7 @@
 //!
 //! QEMU must be installed, and the test fails without it: `.ci/run` installs it.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

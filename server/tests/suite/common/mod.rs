@@ -1,6 +1,5 @@
 //! The test harness shared by the server's integration tests: the real `wiprig serve` binary on
 //! an ephemeral port with a temporary SQLite file, spoken to over plain HTTP/1.1.
-#![allow(dead_code)] // each test file uses its own part
 
 pub mod backends;
 pub mod postgres;

@@ -4,7 +4,7 @@
 //! zero on a quiet run) though the round trip is more than a period; in lockstep the loop
 //! keeps the line's clock and the firmware process gives the same figures as the closed form.
 
-mod common;
+use crate::common;
 
 use serde_json::Value;
 use std::process::Command;

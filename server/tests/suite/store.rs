@@ -1,7 +1,8 @@
 //! The campaign store against a real SQLite file: a real campaign stored and read back bit for
 //! bit, windowed series reads, the size of a 60 s run, reopening, crash recovery, cascades.
 
-mod common;
+use crate::common;
+use crate::on_both_backends;
 
 use common::backends::{TestDb, count};
 

@@ -4,7 +4,7 @@
 //! multiply work refused; duplicate JSON keys refused by the API and by `wiprig run` alike; the
 //! Bearer scheme in any case; serial devices shown by name, never by path.
 
-mod common;
+use crate::common;
 
 use common::{Server, raise_own_nofile, temp_config, temp_db, wait_done};
 use std::io::{Read, Write};
