@@ -1,6 +1,7 @@
 // The rigs page, registered by dashboard.test.mjs (same server, same browser): the server's own
 // workers and the empty state with no agent registered, then agents from a fixture (idle,
-// running a run, offline since), where each run ran, and the runs waiting for a rig.
+// running a run, offline since), where each run ran, and the runs waiting for a rig; and on a
+// campaign page whose runs stand still, that a poll rebuilds no row (a selection survives it).
 
 import { test } from "node:test";
 import assert from "node:assert/strict";
@@ -131,6 +132,56 @@ export function rigsTests({ page: getPage, ids, open, apiJson, shot, assertNoPag
       await shot("campaign-waiting");
     });
     assertNoPageErrors("rigs with agents");
+  });
+
+  test("campaign page: a poll rebuilds only the rows of runs that changed (a run waiting for a rig keeps its row, and so a selection in it)", async () => {
+    const scenario = (name, extra) => ({
+      name, duration_s: 1.0,
+      disturbance: { segments: [{ type: "half_sine", start_s: 0.2, duration_s: 0.3, peak_n: 20.0 }] },
+      criteria: [{ metric: "max_tilt_rad", op: "<=", limit: 0.35 }],
+      ...extra,
+    });
+    const spec = {
+      name: "rows-stay", seed: 3, link: "in-process",
+      scenarios: [scenario("here"), scenario("elsewhere", { requires: ["no-such-rig"] })],
+    };
+    const made = await apiJson("/api/campaigns", { method: "POST", body: JSON.stringify({ spec }) });
+    assert.equal(made.status, 202, JSON.stringify(made.body));
+    const id = made.body.id;
+    await open(`#/campaign/${id}`);
+    const statusOf = () => page.$$eval("#runs tbody tr", (trs) => trs.map((tr) => tr.children[3].textContent.trim()));
+    await page.waitForFunction(() => {
+      const trs = [...document.querySelectorAll("#runs tbody tr")];
+      return trs.length === 2 && trs[0].children[3].textContent.trim() === "completed";
+    }, null, { timeout: 60000 });
+    assert.deepEqual(await statusOf(), ["completed", "queued"]);
+    assert.match(await page.textContent("#waiting"), /no-such-rig/);
+    // Mark both rows' nodes, and select the waiting run's label as a user would.
+    await page.$$eval("#runs tbody tr", (trs) => trs.forEach((tr) => { tr.wiprigKept = true; }));
+    await page.$eval("#runs tbody tr:nth-child(2) td:nth-child(2)", (td) => {
+      const range = document.createRange();
+      range.selectNodeContents(td);
+      window.getSelection().removeAllRanges();
+      window.getSelection().addRange(range);
+    });
+    let polls = 0;
+    const count = (req) => { if (req.url().endsWith(`/api/campaigns/${id}`)) polls += 1; };
+    page.on("request", count);
+    await page.waitForTimeout(3500);
+    page.off("request", count);
+    assert.ok(polls >= 2, `the page polled the campaign (${polls} times)`);
+    assert.deepEqual(await page.$$eval("#runs tbody tr", (trs) => trs.map((tr) => tr.wiprigKept === true)), [true, true], "neither row was rebuilt");
+    assert.equal(await page.evaluate(() => window.getSelection().toString().trim()), "elsewhere", "the selection survived the polls");
+
+    // Cancelled, the waiting run changes: its row alone is rebuilt.
+    const cancelled = await apiJson(`/api/campaigns/${id}/cancel`, { method: "POST" });
+    assert.equal(cancelled.status, 202, JSON.stringify(cancelled.body));
+    await page.waitForFunction(() => {
+      const trs = [...document.querySelectorAll("#runs tbody tr")];
+      return trs.length === 2 && trs[1].children[3].textContent.trim() === "cancelled";
+    }, null, { timeout: 30000 });
+    assert.deepEqual(await page.$$eval("#runs tbody tr", (trs) => trs.map((tr) => tr.wiprigKept === true)), [true, false]);
+    assertNoPageErrors("campaign rows");
   });
 
 }

@@ -42,6 +42,10 @@ export async function campaignView(root, [id], ctx) {
       ),
     ),
   );
+  // Rows are rebuilt only for runs that changed: a poll of a campaign whose runs stand still
+  // (a long real-time run, a finished sweep's neighbours) leaves the table's nodes, and so a
+  // selection or a hover in it, alone.
+  const rows = keyedRows(tbody, (r) => runRow(r, headline));
   let lastKey = "";
   let lastWaitKey = "[]";
   async function refresh() {
@@ -99,33 +103,7 @@ export async function campaignView(root, [id], ctx) {
         actions,
       );
     }
-    tbody.replaceChildren(
-      ...runs.map((r) => {
-        const m = r.summary || {};
-        const sweep = Array.isArray(r.sweep_values) && r.sweep_values.length
-          ? r.sweep_values.map(([k, v]) => `${k}=${num(v)}`).join(", ")
-          : "—";
-        const links = [h("a", { href: `#/run/${r.id}` }, "details")];
-        if (r.status === "running") links.push(" · ", h("a", { href: `#/live/${r.id}` }, "live"));
-        if (r.mode === "realtime") {
-          links.push(" · ", h("a", { href: `#/timing/${r.id}` }, "timing"));
-        }
-        return h(
-          "tr",
-          { dataset: { run: r.id, verdict: r.verdict || "" } },
-          h("td", {}, h("a", { href: `#/run/${r.id}` }, String(r.id))),
-          h("td", {}, r.label),
-          h("td", {}, sweep),
-          h("td", {}, badge(r.status)),
-          h("td", { class: "verdict-cell" }, runVerdictBadge(r),
-            r.verdict === "invalid" && r.invalid ? h("div", { class: "invalid-reason" }, r.invalid) : null),
-          headline.map((d) => h("td", { class: "num" }, m[d.name] != null ? withUnit(d.name, m[d.name], 3) : "—")),
-          h("td", {}, firmwareText(r.firmware)),
-          rigCell(r),
-          h("td", {}, links),
-        );
-      }),
-    );
+    rows.sync(runs);
     return !TERMINAL_CAMPAIGN.has(c.status);
   }
   await refresh();
@@ -163,4 +141,62 @@ function rigCell(r) {
     h("a", { href: "#/rigs" }, r.rig),
     r.attempts > 1 ? h("span", { class: "muted" }, ` (attempt ${r.attempts})`) : null,
   );
+}
+
+/** One run's row of the runs table. */
+function runRow(r, headline) {
+  const m = r.summary || {};
+  const sweep = Array.isArray(r.sweep_values) && r.sweep_values.length
+    ? r.sweep_values.map(([k, v]) => `${k}=${num(v)}`).join(", ")
+    : "—";
+  const links = [h("a", { href: `#/run/${r.id}` }, "details")];
+  if (r.status === "running") links.push(" · ", h("a", { href: `#/live/${r.id}` }, "live"));
+  if (r.mode === "realtime") {
+    links.push(" · ", h("a", { href: `#/timing/${r.id}` }, "timing"));
+  }
+  return h(
+    "tr",
+    { dataset: { run: r.id, verdict: r.verdict || "" } },
+    h("td", {}, h("a", { href: `#/run/${r.id}` }, String(r.id))),
+    h("td", {}, r.label),
+    h("td", {}, sweep),
+    h("td", {}, badge(r.status)),
+    h("td", { class: "verdict-cell" }, runVerdictBadge(r),
+      r.verdict === "invalid" && r.invalid ? h("div", { class: "invalid-reason" }, r.invalid) : null),
+    headline.map((d) => h("td", { class: "num" }, m[d.name] != null ? withUnit(d.name, m[d.name], 3) : "—")),
+    h("td", {}, firmwareText(r.firmware)),
+    rigCell(r),
+    h("td", {}, links),
+  );
+}
+
+/**
+ * A tbody whose rows follow a list of records with ids: `sync(records)` builds a row only for a
+ * record that is new or changed, and touches the tbody only where its rows differ.
+ */
+function keyedRows(tbody, build) {
+  let held = new Map();
+  let order = "";
+  return {
+    sync(records) {
+      const next = new Map();
+      const trs = records.map((r) => {
+        const key = JSON.stringify(r);
+        const had = held.get(r.id);
+        const row = had && had.key === key ? had : { key, tr: build(r) };
+        next.set(r.id, row);
+        return row.tr;
+      });
+      held = next;
+      const nextOrder = records.map((r) => r.id).join(",");
+      if (nextOrder === order && tbody.children.length === trs.length) {
+        // The same runs in the same places: only a changed run's row is swapped in.
+        const now = Array.from(tbody.children);
+        trs.forEach((tr, i) => { if (now[i] !== tr) now[i].replaceWith(tr); });
+      } else {
+        tbody.replaceChildren(...trs);
+      }
+      order = nextOrder;
+    },
+  };
 }
