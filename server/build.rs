@@ -1,8 +1,10 @@
 //! Builds the fixed-point C firmware (`firmware/c`, with its own Makefile) into this build's
-//! output directory, so that the binary's `firmware-compare` preset and `"firmware": "c"` work
-//! after a plain `cargo build` or `cargo run` of the server, with no separate step. The path is
-//! passed to the binary as `WIPRIG_BUILT_FW_C`. Without make or a C compiler the build goes on
-//! with a warning: the rig then says which command builds the C firmware when a run needs it.
+//! output directory, and the binary embeds it (`src/cli/carried_firmware.rs`), so that the
+//! `firmware-compare` preset and `"firmware": "c"` work after a plain `cargo build`, `cargo run`
+//! or `cargo install` of the server, with no separate step. The path is passed to the compiler
+//! as `WIPRIG_BUILT_FW_C`, with the cfg `wiprig_fw_c_built`. Without make or a C compiler the
+//! build goes on with a warning: the rig then says which command builds the C firmware when a
+//! run needs it.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -25,8 +27,10 @@ fn main() {
         .arg(format!("BUILD={}", out.display()))
         .arg(out.join("wiprig-fw-c"))
         .output();
+    println!("cargo::rustc-check-cfg=cfg(wiprig_fw_c_built)");
     match built {
         Ok(o) if o.status.success() => {
+            println!("cargo::rustc-cfg=wiprig_fw_c_built");
             println!(
                 "cargo:rustc-env=WIPRIG_BUILT_FW_C={}",
                 out.join("wiprig-fw-c").display()

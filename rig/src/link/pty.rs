@@ -221,8 +221,9 @@ impl Link for SerialLink {
 
 /// Set by [`FirmwareCommand::serve_from_self`].
 static SELF_FIRMWARE: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
-/// Set by [`FirmwareCommand::c_firmware_built_at`].
-static BUILT_C_FIRMWARE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+/// Set by [`FirmwareCommand::c_firmware_fallback`].
+static C_FIRMWARE_FALLBACK: std::sync::OnceLock<fn() -> Option<PathBuf>> =
+    std::sync::OnceLock::new();
 
 /// The firmware program a `pty` link runs: an executable and its arguments; the link appends
 /// `--port PATH`.
@@ -311,25 +312,27 @@ impl FirmwareCommand {
 
     /// The fixed-point C firmware: `$WIPRIG_FIRMWARE_C`, else `wiprig-fw-c` next to the running
     /// executable, else `firmware/c/build/wiprig-fw-c` of the source tree the executable was
-    /// built in (`make -C firmware/c` puts it there), else from `PATH`.
+    /// built in (`make -C firmware/c` puts it there), else the one the binary carries (see
+    /// [`FirmwareCommand::c_firmware_fallback`]), else from `PATH`.
     pub fn c_firmware() -> Self {
         let found = Self::find("WIPRIG_FIRMWARE_C", "wiprig-fw-c", &["firmware/c/build"]);
-        // Nothing on disk where it is looked for: the build the binary brought, if it still is.
-        if !found.program.is_absolute()
-            && let Some(built) = BUILT_C_FIRMWARE.get().filter(|p| p.is_file())
-        {
-            return Self {
-                program: built.clone(),
-                args: vec![],
-            };
+        if found.program.is_absolute() {
+            return found;
         }
-        found
+        match C_FIRMWARE_FALLBACK.get().and_then(|carried| carried()) {
+            Some(program) => Self {
+                program,
+                args: vec![],
+            },
+            None => found,
+        }
     }
 
-    /// Declares where this binary's build put the C firmware (the server builds it with the
-    /// binary): used when none is found where [`FirmwareCommand::c_firmware`] looks first.
-    pub fn c_firmware_built_at(path: &str) {
-        let _ = BUILT_C_FIRMWARE.set(PathBuf::from(path));
+    /// Where to get the C firmware when none is found where [`FirmwareCommand::c_firmware`]
+    /// looks first: the `wiprig` binary carries the one its build compiled and writes it out
+    /// on demand. Process-wide, set once at start.
+    pub fn c_firmware_fallback(carried: fn() -> Option<PathBuf>) {
+        let _ = C_FIRMWARE_FALLBACK.set(carried);
     }
 
     fn find(var: &str, name: &str, in_tree: &[&str]) -> Self {

@@ -4,6 +4,7 @@
 
 mod agent;
 mod bench;
+mod carried_firmware;
 mod check_host;
 mod design;
 mod gate;
@@ -96,10 +97,8 @@ pub fn main() -> ExitCode {
     // This binary is the Rust firmware too (`wiprig firmware`): the pty link starts it, so an
     // installed `wiprig` alone runs every preset.
     crate::rig::link::FirmwareCommand::serve_from_self(&["firmware"]);
-    // And its build made the C firmware (see build.rs), when a C compiler was there.
-    if let Some(path) = option_env!("WIPRIG_BUILT_FW_C") {
-        crate::rig::link::FirmwareCommand::c_firmware_built_at(path);
-    }
+    // And it carries the C firmware its build compiled (build.rs), when a C compiler was there.
+    carried_firmware::offer();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

@@ -1,7 +1,8 @@
 //! What a new user of the `wiprig` binary runs into first: the comma form of `--q`, negative
 //! numbers reaching the validator, a format that must be chosen, the presets list and `presets
 //! show`, the summary table on stdout, the JUnit times, a link error said once, a JSON syntax
-//! error's place, and the binary being the firmware the pty link starts.
+//! error's place, the binary being the firmware the pty link starts, and an installed binary
+//! running the C firmware it carries.
 
 use std::process::{Command, Output};
 
@@ -251,4 +252,55 @@ fn run_line_puts_every_scenario_over_a_uart_or_none() {
         "{}",
         text(&slow.stderr)
     );
+}
+
+#[test]
+fn an_installed_binary_runs_the_c_firmware_it_carries() {
+    // A copy of the binary outside any source tree, as `cargo install` leaves it: no C
+    // firmware next to it, above it, in a build directory or on PATH.
+    let dir = common::TempDir::new("carried");
+    let bin = dir.0.join("bin").join("wiprig");
+    std::fs::create_dir_all(bin.parent().unwrap()).unwrap();
+    std::fs::copy(env!("CARGO_BIN_EXE_wiprig"), &bin).unwrap();
+    let cache = dir.0.join("cache");
+    let run = || {
+        Command::new(&bin)
+            .args(["run", "firmware-compare", "--json", "-"])
+            .env("XDG_CACHE_HOME", &cache)
+            .env("PATH", "/usr/bin:/bin")
+            .env_remove("WIPRIG_FIRMWARE_C")
+            .env_remove("WIPRIG_FIRMWARE")
+            .output()
+            .expect("spawn the copied wiprig")
+    };
+    let firmware_of = |out: &Output| -> Vec<(String, String)> {
+        assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        (v["runs"].as_array().unwrap().iter())
+            .map(|r| {
+                let name = r["firmware"]["name"].as_str().unwrap_or("?").to_string();
+                (name, r["verdict"].as_str().unwrap().to_string())
+            })
+            .collect()
+    };
+    let both = vec![
+        ("wiprig-rs".to_string(), "pass".to_string()),
+        ("wiprig-fw-c".to_string(), "pass".to_string()),
+    ];
+    assert_eq!(firmware_of(&run()), both);
+    let written: Vec<_> = std::fs::read_dir(cache.join("wiprig"))
+        .expect("the carried firmware is written to the user's cache")
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(written.len(), 1, "{written:?}");
+    let file = &written[0];
+    assert!(
+        (file.file_name().unwrap().to_str().unwrap()).starts_with("wiprig-fw-c-"),
+        "{file:?}"
+    );
+    // A damaged copy is never run: it is written again and the C firmware passes.
+    let damaged = b"#!/bin/sh\nexit 1\n";
+    std::fs::write(file, damaged).unwrap();
+    assert_eq!(firmware_of(&run()), both);
+    assert_ne!(std::fs::read(file).unwrap(), damaged);
 }
