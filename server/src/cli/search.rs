@@ -74,9 +74,13 @@ fn summarize(report: &SearchReport, took: std::time::Duration) {
             .collect::<Vec<_>>()
             .join(", ")
     };
+    // The method as the spec and the report spell it (`cmaes`), from its serde name.
+    let method = serde_json::to_value(report.method)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default();
     eprintln!(
-        "search ({:?}): {} runs in {:.1} s; {}",
-        report.method,
+        "search ({method}): {} runs in {:.1} s; {}",
         report.evaluations,
         took.as_secs_f64(),
         if report.falsified {

@@ -412,7 +412,7 @@ pub fn outcome(server: &Server, done: &serde_json::Value) -> Vec<serde_json::Val
 }
 
 /// `wiprig search SPEC --workers 2 --json REPORT` on the campaign `text` (written to `spec`),
-/// two runs at once; asserts that it ran.
+/// two runs at once; asserts that it ran and that its summary names the method.
 pub fn wiprig_search(text: &str, spec: &std::path::Path, report: &std::path::Path) {
     std::fs::write(spec, text).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_wiprig"))
@@ -420,11 +420,14 @@ pub fn wiprig_search(text: &str, spec: &std::path::Path, report: &std::path::Pat
         .arg(report)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    // The summary names the method as the spec spells it.
+    let spec: serde_json::Value = serde_json::from_str(text).unwrap();
+    let method = spec["search"]["method"]
+        .as_str()
+        .expect("a search names its method");
+    assert!(err.contains(&format!("search ({method}): ")), "{err}");
 }
 
 /// The largest |a[i] - b[i]| of two series.
