@@ -13,7 +13,6 @@
 use std::io::Write;
 use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 #[cfg(wiprig_fw_c_built)]
 const IMAGE: Option<&[u8]> = Some(include_bytes!(env!("WIPRIG_BUILT_FW_C")));
@@ -28,27 +27,24 @@ pub(super) fn offer() {
     }
 }
 
-/// The carried firmware as an executable file, written on first use in this process.
+/// The carried firmware as an executable file. Checked at every run that needs it, not once
+/// per process: a server lives long, and its cache may be cleaned or damaged meanwhile (a
+/// check reads 200 KB, nothing beside starting a firmware process).
 fn carried() -> Option<PathBuf> {
-    static WRITTEN: OnceLock<Option<PathBuf>> = OnceLock::new();
-    WRITTEN
-        .get_or_init(|| {
-            let image = IMAGE?;
-            let dir = cache_dir()?;
-            match write_once(&dir, image) {
-                Ok(path) => Some(path),
-                Err(e) => {
-                    // The run's error then says how to build the firmware; this says why the
-                    // carried one could not stand in.
-                    eprintln!(
-                        "wiprig: the C firmware this binary carries could not be written to {}: {e}",
-                        dir.display()
-                    );
-                    None
-                }
-            }
-        })
-        .clone()
+    let image = IMAGE?;
+    let dir = cache_dir()?;
+    match write_once(&dir, image) {
+        Ok(path) => Some(path),
+        Err(e) => {
+            // The run's error then says how to build the firmware; this says why the carried
+            // one could not stand in.
+            eprintln!(
+                "wiprig: the C firmware this binary carries could not be written to {}: {e}",
+                dir.display()
+            );
+            None
+        }
+    }
 }
 
 /// `$XDG_CACHE_HOME/wiprig`, else `$HOME/.cache/wiprig`: the user's own, never a shared
