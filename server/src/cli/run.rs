@@ -36,7 +36,8 @@ pub struct RunArgs {
     #[arg(long)]
     link: Option<LinkKind>,
     /// Test this firmware build in every scenario (`rust`; `c`: the fixed-point C build, or
-    /// `mcu`: the bare-metal Cortex-M3 image under QEMU, both on the pty link).
+    /// `mcu`: the bare-metal Cortex-M3 image under QEMU, both on the pty link, which they
+    /// imply when the campaign's link is in-process or wire and no --link is given).
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::rig::spec::FIRMWARES))]
     firmware: Option<String>,
     /// Override the timing mode.
@@ -118,6 +119,18 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
         spec.firmware = Some(firmware.clone());
         for s in &mut spec.scenarios {
             s.firmware = None;
+        }
+        // `--firmware c` on a campaign whose link runs the firmware in this process
+        // (in-process, wire): the user asked for a build that only runs as a process, so the
+        // link follows, unless `--link` was given too (then the spec's refusal stands).
+        let built_in =
+            spec.link.capabilities().firmware == crate::rig::link::FirmwareChoice::BuiltIn;
+        if firmware != "rust" && args.link.is_none() && built_in {
+            eprintln!(
+                "wiprig: the `{firmware}` firmware runs as a process: --link pty (the campaign said {})",
+                spec.link
+            );
+            spec.link = LinkKind::Pty;
         }
     }
     if let Some(LineFlag(line)) = args.line {

@@ -304,3 +304,38 @@ fn an_installed_binary_runs_the_c_firmware_it_carries() {
     assert_eq!(firmware_of(&run()), both);
     assert_ne!(std::fs::read(file).unwrap(), damaged);
 }
+
+#[test]
+fn a_firmware_that_runs_as_a_process_brings_the_pty_link_unless_a_link_is_given() {
+    // paper-b's link is wire (the default); `--firmware c` alone moves it to the pty link, and
+    // says so.
+    let out = wiprig(&["run", "paper-b", "--firmware", "c", "--json", "-"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr)
+            .contains("the `c` firmware runs as a process: --link pty (the campaign said wire)"),
+        "{}",
+        text(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for run in v["runs"].as_array().unwrap() {
+        assert_eq!(run["link"], "pty", "{run}");
+        assert_eq!(run["firmware"]["name"], "wiprig-fw-c", "{run}");
+    }
+    // With --link given, the user's link stands and the refusal names the fix.
+    let out = wiprig(&["run", "paper-b", "--firmware", "c", "--link", "wire"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("use the pty link"),
+        "{}",
+        text(&out.stderr)
+    );
+    // The Rust firmware runs in-process as before: no note.
+    let out = wiprig(&["run", "paper-b", "--firmware", "rust"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(
+        !text(&out.stderr).contains("--link pty"),
+        "{}",
+        text(&out.stderr)
+    );
+}
