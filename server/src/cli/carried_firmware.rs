@@ -13,6 +13,7 @@
 use std::io::Write;
 use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 #[cfg(wiprig_fw_c_built)]
 const IMAGE: Option<&[u8]> = Some(include_bytes!(env!("WIPRIG_BUILT_FW_C")));
@@ -62,8 +63,10 @@ fn cache_dir() -> Option<PathBuf> {
 }
 
 /// Writes `image` as `dir/wiprig-fw-c-HASH` unless that file already holds exactly those
-/// bytes. The bytes go to a temporary file first and are renamed into place, so two
-/// processes starting at once never run a half-written file.
+/// bytes. The bytes go to a staging file of this call's own first and are renamed into place,
+/// so two writers at once (two processes, or two runs of one server starting together) never
+/// share a staging file, and no one runs a half-written file: the last rename wins, with the
+/// same bytes.
 fn write_once(dir: &Path, image: &[u8]) -> std::io::Result<PathBuf> {
     std::fs::DirBuilder::new()
         .recursive(true)
@@ -75,10 +78,11 @@ fn write_once(dir: &Path, image: &[u8]) -> std::io::Result<PathBuf> {
     if intact {
         return Ok(path);
     }
+    static WRITES: AtomicU64 = AtomicU64::new(0);
     let staging = dir.join(format!(
-        ".wiprig-fw-c.{}.{:016x}",
+        ".wiprig-fw-c.{}.{}",
         std::process::id(),
-        fnv1a(path.as_os_str().as_encoded_bytes())
+        WRITES.fetch_add(1, Ordering::Relaxed)
     ));
     let written = (|| {
         let mut f = std::fs::OpenOptions::new()
@@ -164,6 +168,30 @@ mod tests {
             "{names:?}"
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn writers_at_once_each_get_the_whole_file() {
+        // Two runs of one server (or two processes) may want the firmware at the same moment.
+        let dir = scratch("racing").join("wiprig");
+        let image: Vec<u8> = (0..200_000u32).map(|i| (i % 251) as u8).collect();
+        let paths: Vec<PathBuf> = std::thread::scope(|s| {
+            let writers: Vec<_> = (0..8)
+                .map(|_| s.spawn(|| write_once(&dir, &image)))
+                .collect();
+            writers
+                .into_iter()
+                .map(|w| w.join().unwrap().unwrap())
+                .collect()
+        });
+        assert!(paths.windows(2).all(|w| w[0] == w[1]), "{paths:?}");
+        assert_eq!(std::fs::read(&paths[0]).unwrap(), image);
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert_eq!(names.len(), 1, "no staging file left: {names:?}");
+        let _ = std::fs::remove_dir_all(dir.parent().unwrap());
     }
 
     #[test]
