@@ -244,6 +244,10 @@ pub struct ScenarioSpec {
 /// UART on the `pty` link).
 pub const FIRMWARES: [&str; 3] = ["rust", "c", "mcu"];
 
+/// The one build a simulated link (in-process, wire) runs inside the rig; every other build of
+/// [`FIRMWARES`] runs as a process, on the pty link.
+pub const BUILT_IN_FIRMWARE: &str = "rust";
+
 fn one() -> f64 {
     1.0
 }
@@ -449,7 +453,7 @@ impl CampaignSpec {
                 field,
                 "on a serial link the board runs its own firmware: leave `firmware` out",
             )),
-            FirmwareChoice::BuiltIn if name != "rust" => Err(bad(
+            FirmwareChoice::BuiltIn if name != BUILT_IN_FIRMWARE => Err(bad(
                 field,
                 format!("the `{name}` firmware runs as a process: use the pty link"),
             )),

@@ -125,7 +125,7 @@ fn load(args: &RunArgs) -> anyhow::Result<CampaignSpec> {
         // link follows, unless `--link` was given too (then the spec's refusal stands).
         let built_in =
             spec.link.capabilities().firmware == crate::rig::link::FirmwareChoice::BuiltIn;
-        if firmware != "rust" && args.link.is_none() && built_in {
+        if firmware != crate::rig::spec::BUILT_IN_FIRMWARE && args.link.is_none() && built_in {
             eprintln!(
                 "wiprig: the `{firmware}` firmware runs as a process: --link pty (the campaign said {})",
                 spec.link
