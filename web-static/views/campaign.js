@@ -42,9 +42,9 @@ export async function campaignView(root, [id], ctx) {
       ),
     ),
   );
-  // Rows are rebuilt only for runs that changed: a poll of a campaign whose runs stand still
-  // (a long real-time run, a finished sweep's neighbours) leaves the table's nodes, and so a
-  // selection or a hover in it, alone.
+  // Rows are rebuilt only for runs that changed (and nothing at all on a poll where nothing
+  // did): a campaign whose runs stand still (a long real-time run, a finished sweep's
+  // neighbours) keeps the table's nodes, and so a selection or a hover in it.
   const rows = keyedRows(tbody, (r) => runRow(r, headline));
   let lastKey = "";
   let lastWaitKey = "[]";
@@ -102,8 +102,8 @@ export async function campaignView(root, [id], ctx) {
         ]),
         actions,
       );
+      rows.sync(runs);
     }
-    rows.sync(runs);
     return !TERMINAL_CAMPAIGN.has(c.status);
   }
   await refresh();
